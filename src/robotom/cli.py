@@ -1,0 +1,210 @@
+"""The ``robotom`` command line: a thin layer over :mod:`robotom.pipeline`.
+
+Every user error (a :class:`~robotom.errors.RobotomError`) is printed as one
+line ``robotom: error: ...`` on standard error with exit status 2; malformed
+options get click's usage message, also with status 2. Nothing is written
+before all the work is done.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+from typing import Any
+
+import click
+import numpy as np
+
+from . import __version__
+from .errors import RobotomError
+
+
+class FiniteFloat(click.ParamType):
+    """A float that must be finite (``nan`` and ``inf`` are refused)."""
+
+    name = "number"
+
+    def convert(self, value: Any, param: Any, ctx: Any) -> float:
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(v):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return v
+
+
+FINITE = FiniteFloat()
+SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Root seed (one integer).")
+ENV = click.option("--env", "env", required=True, metavar="ENV", help="World: car, car-trap or epuck (or a registered one).")
+
+
+def _world(name: str):
+    from .worlds import make_world
+
+    return make_world(name)
+
+
+def _fail(msg: str) -> None:
+    click.echo(f"robotom: error: {msg}", err=True)
+    sys.exit(2)
+
+
+class Group(click.Group):
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except RobotomError as exc:
+            _fail(str(exc))
+        except KeyboardInterrupt:
+            click.echo("\nrobotom: interrupted", err=True)
+            sys.exit(130)
+
+
+@click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="robotom")
+def main() -> None:
+    """A theory of mind for simulated robots (Kim & Lipson).
+
+    An observer watches an actor robot move towards a light, reverse-
+    engineers its neural controller from the trajectories alone, chooses
+    the light placements that expose it best (EEA), and then uses its
+    models to lure the actor into a trap.
+    """
+
+
+def _summary(report: dict[str, Any], seconds: float) -> None:
+    lines = []
+    if "errors" in report:
+        e = report["errors"]
+        sle = e["straight_line"]["mean"]
+        lines.append("exploitation, mean closest approach to the trap over %d traps (cm):" % len(e["straight_line"]["per_trap"]))
+        for k in ("straight_line", "tom_single", "tom_ensemble"):
+            m = e[k]["mean"]
+            lines.append(f"  {k:<14} {m:8.2f}   ratio to straight line {m / sle if sle else float('nan'):.2f}")
+    h = report["heldout"]
+    lines.append("held-out prediction, mean distance between predicted and actual paths (cm):")
+    for k in ("straight_line", "tom_single", "tom_ensemble"):
+        lines.append(f"  {k:<14} {h[k]['mean']:8.2f}")
+    lines.append(f"  (actor's path extent {h['path_extent']:.1f} cm; {seconds:.1f} s)")
+    click.echo("\n".join(lines), err=True)
+
+
+def _observer_overrides(config, trajectories=None, generations=None, metric=None, exploration=None):
+    from .eea import with_overrides
+
+    obs = with_overrides(config.observer, trajectories=trajectories, generations=generations, metric=metric, exploration=exploration)
+    obs.validate()
+    return dataclasses.replace(config, observer=obs)
+
+
+METRIC = click.option("--metric", type=click.Choice(["position", "delta"]), default=None, help="Trajectory distance: 'delta' is the paper's per-step dx, dy (Figure 3); 'position' compares positions. [default: position]")
+EXPLORATION = click.option("--exploration", type=click.Choice(["eea", "random"]), default=None, help="Next light: where the models disagree most (eea) or at random. [default: eea]")
+
+
+@main.command()
+@ENV
+@SEED
+@click.option("--scale", type=click.Choice(["quick", "paper"]), default="quick", show_default=True)
+@click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
+@METRIC
+@EXPLORATION
+def run(env: str, seed: int, scale: str, out: str, metric: str | None, exploration: str | None) -> None:
+    """Actor learning, then EEA, then exploitation; writes OUT/report.json."""
+    from . import pipeline
+    from .config import scale_config
+    from .progress import TerminalProgress
+
+    world = _world(env)
+    config = _observer_overrides(scale_config(scale, env), metric=metric, exploration=exploration)
+    bar = TerminalProgress()
+    t0 = time.monotonic()
+    try:
+        outcome = pipeline.run(world, seed, config, bar)
+    finally:
+        bar.close()
+    outcome.report["scale"] = scale
+    pipeline.write_outcome(out, outcome, world)
+    _summary(outcome.report, time.monotonic() - t0)
+    click.echo(f"wrote {out}/report.json, {out}/actor.json, {out}/models/", err=True)
+
+
+@main.command()
+@ENV
+@click.option("--actor", "actor_spec", required=True, metavar="SPEC", help="A controller file or a Python callable MODULE:NAME.")
+@click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end. [default: 12]")
+@click.option("--generations", type=click.IntRange(min=1), default=None, help="Estimation generations in all. [default: the scale's]")
+@click.option("--scale", type=click.Choice(["quick", "paper"]), default="quick", show_default=True)
+@SEED
+@click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
+@METRIC
+@EXPLORATION
+def observe(env: str, actor_spec: str, trajectories: int | None, generations: int | None, scale: str, seed: int, out: str, metric: str | None, exploration: str | None) -> None:
+    """EEA against a given actor; writes OUT/report.json and OUT/models/."""
+    from . import pipeline
+    from .actors import load_actor
+    from .config import scale_config
+    from .progress import TerminalProgress
+
+    world = _world(env)
+    actor = load_actor(actor_spec, world)
+    config = _observer_overrides(scale_config(scale, env), trajectories, generations, metric, exploration)
+    bar = TerminalProgress()
+    t0 = time.monotonic()
+    try:
+        outcome = pipeline.observe(world, actor, seed, config, bar)
+    finally:
+        bar.close()
+    outcome.report["scale"] = scale
+    outcome.report["actor"]["spec"] = actor_spec
+    pipeline.write_outcome(out, outcome, world)
+    _summary(outcome.report, time.monotonic() - t0)
+    click.echo(f"wrote {out}/report.json, {out}/models/", err=True)
+
+
+@main.command()
+@ENV
+@click.option("--controller", "spec", required=True, metavar="SPEC", help="A controller file or a Python callable MODULE:NAME.")
+@click.option("--light", nargs=2, type=FINITE, required=True, metavar="X Y", help="Light position (cm).")
+@click.option("--start", nargs=3, type=FINITE, default=(0.0, 0.0, 0.0), metavar="X Y HEADING", help="Start pose (cm, cm, rad). [default: 0 0 0]")
+@click.option("--steps", type=click.IntRange(min=1, max=1_000_000), default=None, help="Steps. [default: the world's]")
+@click.option("--trap", nargs=2, type=FINITE, default=None, metavar="X Y", help="Trap position (cm), felt by trap sensors.")
+def simulate(env: str, spec: str, light: tuple[float, float], start: tuple[float, float, float], steps: int | None, trap: tuple[float, float] | None) -> None:
+    """Print one trajectory as CSV: t (s), x, y (cm), heading (rad)."""
+    from .actors import load_actor, observe_actor
+    from .worlds import Scene
+
+    world = _world(env)
+    actor = load_actor(spec, world)
+    scene = Scene.make([light], None if trap is None else [trap], [start])
+    traj = observe_actor(world, actor, scene, steps)[0]
+    lines = ["t,x,y,heading"]
+    for i, (x, y, h) in enumerate(traj):
+        lines.append(f"{i * world.dt:.6g},{x:.6f},{y:.6f},{h:.6f}")
+    click.echo("\n".join(lines))
+
+
+@main.command()
+@ENV
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def info(env: str, as_json: bool) -> None:
+    """The world's parameters: dt, steps, light distance, sensors, body limits."""
+    world = _world(env)
+    d = world.describe()
+    if as_json:
+        click.echo(json.dumps(d, indent=2, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
+        return
+
+    def flat(prefix: str, obj: Any) -> list[str]:
+        if isinstance(obj, dict):
+            return [line for k, v in obj.items() for line in flat(f"{prefix}{k}.", v)]
+        return [f"{prefix[:-1]:<28} {obj}"]
+
+    click.echo("\n".join(flat("", d)))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,151 @@
+"""The hot loop: one Numba kernel for P controllers x K scenes x T steps.
+
+:func:`rollout_kernel` simulates every pair (controller p, scene k) for T
+steps in parallel over the P*K pairs (``prange``). It repeats, inline, the
+reference physics of :mod:`robotom.worlds` (sensor model of
+:class:`~robotom.worlds.base.SensorConfig`, the car's Section 4 heading
+heuristic, the e-puck's unicycle model) and the network of
+:mod:`robotom.controller`. Scratch buffers are allocated once per call,
+never inside the step loop. ``tests/test_kernels.py`` checks it against the
+NumPy reference for every registered world.
+
+Bodies are numbered (``CAR_BODY`` = 0, ``EPUCK_BODY`` = 1); body parameters
+come in a flat array: car ``[dt, max_speed, max_steering]``, e-puck
+``[dt, max_wheel_speed, axle]``. Sensor parameters are
+``[body_radius, angle, light_reference, trap_reference]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+TWO_OVER_PI = 2.0 / math.pi
+
+
+@njit(cache=True, inline="always")
+def _sensor(x, y, h, sx, sy, radius, angle, reference):
+    """One directional sensor's reading of a point source (cardioid x 1/(1+d^2/r^2))."""
+    ux = math.cos(h + angle)
+    uy = math.sin(h + angle)
+    vx = sx - (x + radius * ux)
+    vy = sy - (y + radius * uy)
+    d2 = vx * vx + vy * vy
+    d = math.sqrt(d2)
+    if d > 1e-12:
+        cos_phi = (ux * vx + uy * vy) / d
+    else:
+        cos_phi = 1.0
+    return 0.5 * (1.0 + cos_phi) / (1.0 + d2 / (reference * reference))
+
+
+@njit(cache=True, inline="always")
+def _forward(params, layers, buf_a, buf_b):
+    """Network on the inputs in ``buf_a``; returns the buffer holding the outputs."""
+    off = 0
+    cur = buf_a
+    nxt = buf_b
+    for l in range(layers.shape[0] - 1):
+        n_in = layers[l]
+        n_out = layers[l + 1]
+        boff = off + n_in * n_out
+        for j in range(n_out):
+            s = params[boff + j]
+            row = off + j * n_in
+            for i in range(n_in):
+                s += params[row + i] * cur[i]
+            nxt[j] = TWO_OVER_PI * math.atan(s)
+        off = boff + n_out
+        tmp = cur
+        cur = nxt
+        nxt = tmp
+    return cur
+
+
+@njit(cache=True, parallel=True)
+def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out):
+    """Fill ``out[p, k, t] = (x, y, heading)`` for every controller, scene and step.
+
+    params (P, N_w) float64; layers (L,) int64; lights, traps (K, 2);
+    starts (K, 3); out (P, K, steps + 1, 3), written in place.
+    """
+    n_p = params.shape[0]
+    n_k = lights.shape[0]
+    width = 0
+    for l in range(layers.shape[0]):
+        width = max(width, layers[l])
+    scratch = np.empty((n_p * n_k, 2, width))
+    dt = body_p[0]
+    vmax = body_p[1]
+    third = body_p[2]  # car: max steering (rad); e-puck: axle (cm)
+    radius = sensor_p[0]
+    angle = sensor_p[1]
+    lref = sensor_p[2]
+    tref = sensor_p[3]
+    for idx in prange(n_p * n_k):
+        p = idx // n_k
+        k = idx - p * n_k
+        w = params[p]
+        buf_a = scratch[idx, 0]
+        buf_b = scratch[idx, 1]
+        lx = lights[k, 0]
+        ly = lights[k, 1]
+        tx = traps[k, 0]
+        ty = traps[k, 1]
+        x = starts[k, 0]
+        y = starts[k, 1]
+        h = starts[k, 2]
+        out[p, k, 0, 0] = x
+        out[p, k, 0, 1] = y
+        out[p, k, 0, 2] = h
+        for t in range(steps):
+            buf_a[0] = _sensor(x, y, h, lx, ly, radius, angle, lref)  # left light
+            buf_a[1] = _sensor(x, y, h, lx, ly, radius, -angle, lref)  # right light
+            if n_trap > 0:
+                buf_a[2] = _sensor(x, y, h, tx, ty, radius, angle, tref)
+                buf_a[3] = _sensor(x, y, h, tx, ty, radius, -angle, tref)
+            o = _forward(w, layers, buf_a, buf_b)
+            if body == 0:  # car, Section 4 heuristic (see robotom.worlds.car)
+                v = vmax * o[0]
+                steer = third * o[1]
+                x += v * dt * math.cos(h)
+                y += v * dt * math.sin(h)
+                h += abs(v) * steer * dt * dt
+            else:  # e-puck, unicycle model
+                vl = vmax * o[0]
+                vr = vmax * o[1]
+                v = 0.5 * (vl + vr)
+                x += v * dt * math.cos(h)
+                y += v * dt * math.sin(h)
+                h += (vr - vl) / third * dt
+            out[p, k, t + 1, 0] = x
+            out[p, k, t + 1, 1] = y
+            out[p, k, t + 1, 2] = h
+
+
+@njit(cache=True, parallel=True)
+def distance_kernel(model, actor, metric, out):
+    """Trajectory distance of every model (P, K, T+1, 3) to the actor (K, T+1, 3).
+
+    ``metric`` 0 ("delta", Figure 3): sum over scenes and steps of
+    |dx_model - dx_actor| + |dy_model - dy_actor|; 1 ("position"): sum of the
+    Euclidean distances between positions at equal times. ``out`` is (P,).
+    """
+    n_p, n_k, n_t = model.shape[0], model.shape[1], model.shape[2]
+    for p in prange(n_p):
+        s = 0.0
+        for k in range(n_k):
+            for t in range(1, n_t):
+                if metric == 0:
+                    dxm = model[p, k, t, 0] - model[p, k, t - 1, 0]
+                    dym = model[p, k, t, 1] - model[p, k, t - 1, 1]
+                    dxa = actor[k, t, 0] - actor[k, t - 1, 0]
+                    dya = actor[k, t, 1] - actor[k, t - 1, 1]
+                    s += abs(dxm - dxa) + abs(dym - dya)
+                else:
+                    ex = model[p, k, t, 0] - actor[k, t, 0]
+                    ey = model[p, k, t, 1] - actor[k, t, 1]
+                    s += math.sqrt(ex * ex + ey * ey)
+        out[p] = s

@@ -1,0 +1,64 @@
+"""Predicting the actor: the models' trajectories, ensembles, the baseline.
+
+* :func:`predict` runs a set of models (the ensemble members) on scenes;
+* :func:`ensemble_mean` is the ensemble's prediction, the mean position of
+  its members at every step, and :func:`ensemble_spread` its disagreement
+  (mean distance of the members from that mean), the confidence estimate
+  of Section 3.3;
+* :func:`straight_line` is the model-free baseline of Section 3.4: the
+  actor goes to the light in a straight line, at the mean speed the
+  observer has seen it move, and stops there;
+* :func:`prediction_error` is the mean Euclidean distance, over steps,
+  between a predicted and the actual trajectory (cm).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from .rollout import rollout
+from .worlds.base import Scene, World
+
+
+def predict(world: World, models: np.ndarray, layers: Sequence[int], scene: Scene) -> np.ndarray:
+    """Trajectories ``(M, K, T + 1, 3)`` of ``M`` models."""
+    return rollout(world, np.atleast_2d(models), layers, scene)
+
+
+def ensemble_mean(pred: np.ndarray) -> np.ndarray:
+    """Mean (x, y) of members ``(M, K, T + 1, >=2)`` -> ``(K, T + 1, 2)``."""
+    return pred[..., :2].mean(axis=0)
+
+
+def ensemble_spread(pred: np.ndarray) -> np.ndarray:
+    """Disagreement per scene: mean over steps and members of the distance to the mean."""
+    mean = ensemble_mean(pred)
+    return np.linalg.norm(pred[..., :2] - mean[None], axis=-1).mean(axis=(0, 2))
+
+
+def mean_step_length(trajectories: np.ndarray) -> float:
+    """Mean distance per step over observed trajectories ``(K, T + 1, >=2)``."""
+    steps = np.linalg.norm(np.diff(trajectories[..., :2], axis=-2), axis=-1)
+    return float(steps.mean())
+
+
+def straight_line(scene: Scene, steps: int, step_length: float) -> np.ndarray:
+    """Straight-line estimation: ``(K, steps + 1, 2)`` towards each light."""
+    start = scene.starts[:, :2]
+    to_light = scene.lights - start
+    dist = np.linalg.norm(to_light, axis=-1, keepdims=True)
+    unit = to_light / np.maximum(dist, 1e-12)
+    s = np.minimum(np.arange(steps + 1)[None, :] * step_length, dist)  # (K, T+1)
+    return start[:, None, :] + s[..., None] * unit[:, None, :]
+
+
+def prediction_error(pred: np.ndarray, actual: np.ndarray) -> np.ndarray:
+    """Per scene mean distance over steps, ``(..., K)``, between (x, y) paths."""
+    return np.linalg.norm(pred[..., 1:, :2] - actual[..., 1:, :2], axis=-1).mean(axis=-1)
+
+
+def closest_approach(traj: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Smallest distance of each trajectory ``(..., K, T + 1, >=2)`` to its point ``(K, 2)``."""
+    return np.linalg.norm(traj[..., :2] - points[:, None, :], axis=-1).min(axis=-1)

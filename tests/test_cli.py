@@ -1,0 +1,147 @@
+"""The command line: outputs users rely on, and every error path."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from robotom.cli import main
+from robotom.controller import Controller
+
+
+def invoke(*args):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+def assert_clean_error(result, *fragments):
+    assert result.exit_code == 2, result.output
+    text = result.stderr
+    assert "Traceback" not in text
+    for f in fragments:
+        assert f in text, text
+
+
+def test_info_json_lists_the_world():
+    r = invoke("info", "--env", "epuck", "--json")
+    assert r.exit_code == 0
+    d = json.loads(r.stdout)
+    assert d["axle"] == 5.1 and d["inputs"] == ["left_light", "right_light"] and d["dt"] == 0.1
+    r = invoke("info", "--env", "car-trap")
+    assert "left_trap" in r.stdout and "max_steering" in r.stdout
+
+
+def test_simulate_prints_csv():
+    r = invoke("simulate", "--env", "car", "--controller", "helper_actors:seeker", "--light", 40, 20, "--steps", 30)
+    assert r.exit_code == 0, r.output
+    lines = r.stdout.strip().splitlines()
+    assert lines[0] == "t,x,y,heading" and len(lines) == 32
+    t, x, y, h = map(float, lines[-1].split(","))
+    assert t == pytest.approx(3.0) and y > 0 and h > 0  # it turned left, towards the light
+    assert lines[1] == "0,0.000000,0.000000,0.000000"
+
+
+def test_simulate_a_saved_controller_with_start_and_trap(tmp_path):
+    layers = (4, 4, 2)
+    c = Controller("car-trap", layers, np.random.default_rng(0).normal(size=30))
+    c.save(tmp_path / "c.json")
+    r = invoke("simulate", "--env", "car-trap", "--controller", tmp_path / "c.json", "--light", 30, 0, "--start", 1, 2, 0.5, "--trap", 10, 0, "--steps", 5)
+    assert r.exit_code == 0, r.output
+    assert r.stdout.splitlines()[1].startswith("0,1.000000,2.000000,0.500000")
+
+
+@pytest.mark.parametrize(
+    "spec, fragment",
+    [
+        ("helper_actors:raises", "actor helper_actors:raises raised RuntimeError: motor driver failure"),
+        ("helper_actors:wrong_shape", "returned 3 values, expected 2"),
+        ("helper_actors:returns_nan", "returned a non-finite output"),
+        ("helper_actors:late_nan", "actor helper_actors:late_nan returned a non-finite output"),
+        ("helper_actors:not_callable", "is not callable"),
+        ("helper_actors:missing", "has no attribute 'missing'"),
+        ("no_such_module_xyz:f", "cannot import 'no_such_module_xyz'"),
+        ("nonsense", "expected a controller file or MODULE:NAME"),
+        ("missing.json", "cannot read controller missing.json"),
+    ],
+)
+def test_bad_actors_get_one_line_errors(spec, fragment):
+    r = invoke("simulate", "--env", "car", "--controller", spec, "--light", 40, 0)
+    assert_clean_error(r, fragment)
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_mismatched_controller_file(tmp_path):
+    Controller("car", (2, 2), np.zeros(6)).save(tmp_path / "c.json")
+    r = invoke("simulate", "--env", "car-trap", "--controller", tmp_path / "c.json", "--light", 1, 1)
+    assert_clean_error(r, "made for world 'car', not 'car-trap'")
+    (tmp_path / "bad.json").write_text("{not json")
+    r = invoke("simulate", "--env", "car", "--controller", tmp_path / "bad.json", "--light", 1, 1)
+    assert_clean_error(r, "not valid JSON")
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["info", "--env", "mars"], "unknown world 'mars'"),
+        (["simulate", "--env", "car", "--controller", "helper_actors:seeker", "--light", "1", "nan"], "not a finite number"),
+        (["simulate", "--env", "car", "--controller", "helper_actors:seeker", "--light", "1", "inf"], "not a finite number"),
+        (["simulate", "--env", "car", "--controller", "helper_actors:seeker", "--light", "1", "1", "--steps", "0"], "--steps"),
+        (["run", "--env", "car", "--seed", "-1", "--out", "x"], "--seed"),
+        (["run", "--env", "car", "--scale", "huge", "--out", "x"], "--scale"),
+        (["run", "--env", "car"], "--out"),
+        (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--trajectories", "0", "--out", "x"], "--trajectories"),
+        (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--trajectories", "5", "--generations", "3", "--out", "x"], "generations must be at least"),
+        (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--metric", "l7", "--out", "x"], "--metric"),
+    ],
+)
+def test_bad_options_exit_2_without_traceback(args, fragment, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = invoke(*args)
+    assert_clean_error(r, fragment)
+    assert not (tmp_path / "x").exists()
+
+
+def test_observe_writes_report_and_models_and_is_deterministic(tmp_path):
+    args = ["observe", "--env", "car", "--actor", "helper_actors:seeker", "--trajectories", 3, "--generations", 150, "--seed", 4]
+    r = invoke(*args, "--out", tmp_path / "a")
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "a" / "report.json").read_text())
+    assert report["env"] == "car" and report["seed"] == 4 and report["command"] == "observe"
+    for k in ("straight_line", "tom_single", "tom_ensemble"):
+        assert np.isfinite(report["heldout"][k]["mean"])
+    assert report["config"]["observer"]["trajectories"] == 3
+    assert report["actor"]["spec"] == "helper_actors:seeker"
+    best = Controller.load(tmp_path / "a" / "models" / "best.json")
+    assert best.layers == (2, 4, 2)
+    assert len(list((tmp_path / "a" / "models").glob("model_*.json"))) == 5
+    invoke(*args, "--out", tmp_path / "b")
+    for f in ("report.json", "models/best.json", "models/model_4.json"):
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
+
+
+def test_actor_failing_mid_run_leaves_no_output(tmp_path):
+    r = invoke("observe", "--env", "car", "--actor", "helper_actors:late_nan", "--trajectories", 2, "--generations", 10, "--out", tmp_path / "o")
+    assert_clean_error(r, "late_nan", "non-finite")
+    assert not (tmp_path / "o").exists()
+
+
+def test_console_script_runs_as_installed():
+    r = subprocess.run([sys.executable, "-m", "robotom.cli", "info", "--env", "nope"], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip() == "robotom: error: unknown world 'nope' (known: car, car-trap, epuck)"
+
+
+def test_run_quick_end_to_end(tmp_path):
+    r = invoke("run", "--env", "epuck", "--seed", 1, "--out", tmp_path)
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["scale"] == "quick" and report["version"]
+    errors = report["errors"]
+    for k in ("straight_line", "tom_single", "tom_ensemble"):
+        assert len(errors[k]["per_trap"]) == 100
+        assert errors[k]["mean"] == pytest.approx(np.mean(errors[k]["per_trap"]))
+    assert report["actor"]["reach_check"]["passed"]
+    Controller.load(tmp_path / "actor.json")
+    Controller.load(tmp_path / "models" / "best.json")
+    assert "tom_single" in r.stderr and "ratio to straight line" in r.stderr

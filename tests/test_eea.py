@@ -1,0 +1,71 @@
+"""Exploration chooses informative lights; EEA returns what it promises."""
+
+import numpy as np
+import pytest
+
+from robotom.actor_learning import learn_actor
+from robotom.actors import observe_actor
+from robotom.eea import Observer, ObserverConfig
+from robotom.errors import RobotomError
+from robotom.placement import decode, placement_dim, random_placements
+from robotom.worlds import make_world
+
+
+@pytest.mark.parametrize("name", ["car", "car-trap"])
+def test_exploration_finds_more_disagreement_than_random_lights(name):
+    world = make_world(name)
+    obs = Observer(world, ObserverConfig())
+    rng = np.random.default_rng(0)
+    # Five different, partly trained models.
+    actor, _ = learn_actor(world, np.random.default_rng(1))
+    scene = decode(world, random_placements(world, 2, rng))
+    traj = observe_actor(world, actor, scene)
+    state = obs.estimate(obs.es.init(rng), scene, traj, 30, rng)
+    models = obs.top_models(state)
+    u, dis = obs.explore(models, rng)
+    assert u.shape == (placement_dim(world),)
+    assert dis == pytest.approx(obs.disagreement(models, u[None])[0])
+    rand = obs.disagreement(models, random_placements(world, 200, np.random.default_rng(5)))
+    assert dis > np.quantile(rand, 0.9)
+    assert dis > 1.5 * rand.mean()
+
+
+def test_random_exploration_is_the_passive_baseline():
+    world = make_world("car")
+    obs = Observer(world, ObserverConfig(exploration="random"))
+    models = obs.es.init(np.random.default_rng(0)).weights[:5] * 20
+    u1, _ = obs.explore(models, np.random.default_rng(7))
+    u2 = random_placements(world, 1, np.random.default_rng(7))[0]
+    np.testing.assert_array_equal(u1, u2)
+
+
+def test_placements_decode_inside_the_allowed_ranges():
+    world = make_world("car-trap")
+    u = np.random.default_rng(0).normal(0.5, 2.0, (500, 4))
+    sc = decode(world, u)
+    r = np.linalg.norm(sc.lights, axis=1)
+    lo, hi = world.light_distance_range
+    assert r.min() >= lo - 1e-9 and r.max() <= hi + 1e-9
+    rt = np.linalg.norm(sc.traps, axis=1)
+    assert rt.min() >= 0.5 * world.trap_distance - 1e-9 and rt.max() <= 1.5 * world.trap_distance + 1e-9
+
+
+def test_eea_is_deterministic_and_returns_five_models():
+    world = make_world("epuck")
+    actor, _ = learn_actor(world, np.random.default_rng(0))
+    observe = lambda scene: observe_actor(world, actor, scene)
+    cfg = ObserverConfig(generations=60, trajectories=3)
+    a = Observer(world, cfg).run(observe, np.random.default_rng(9))
+    b = Observer(world, cfg).run(observe, np.random.default_rng(9))
+    np.testing.assert_array_equal(a.models, b.models)
+    assert a.models.shape[0] == 5 and np.all(np.diff(a.fitness) >= 0)
+    assert len(a.history) == 3 and [h["trajectories"] for h in a.history] == [1, 2, 3]
+
+
+@pytest.mark.parametrize(
+    "kw, msg",
+    [({"metric": "l2"}, "unknown metric"), ({"exploration": "x"}, "unknown exploration"), ({"n_models": 50}, "n_models")],
+)
+def test_bad_observer_config(kw, msg):
+    with pytest.raises(RobotomError, match=msg):
+        Observer(make_world("car"), ObserverConfig(**kw))
