@@ -133,7 +133,7 @@ def test_console_script_runs_as_installed():
 
 
 def test_run_quick_end_to_end(tmp_path):
-    r = invoke("run", "--env", "epuck", "--seed", 1, "--out", tmp_path)
+    r = invoke("run", "--env", "car", "--seed", 1, "--out", tmp_path)
     assert r.exit_code == 0, r.output
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["scale"] == "quick" and report["version"]

@@ -20,8 +20,8 @@ def test_exploration_finds_more_disagreement_than_random_lights(name):
     actor, _ = learn_actor(world, np.random.default_rng(1))
     scene = decode(world, random_placements(world, 2, rng))
     traj = observe_actor(world, actor, scene)
-    state = obs.estimate(obs.es.init(rng), scene, traj, 30, rng)
-    models = obs.top_models(state)
+    states = obs.estimate([obs.es.init(rng)], scene, traj, 30, rng)
+    models, _ = obs.top_models(states)
     u, dis = obs.explore(models, rng)
     assert u.shape == (placement_dim(world),)
     assert dis == pytest.approx(obs.disagreement(models, u[None])[0])
@@ -64,7 +64,7 @@ def test_eea_is_deterministic_and_returns_five_models():
 
 @pytest.mark.parametrize(
     "kw, msg",
-    [({"metric": "l2"}, "unknown metric"), ({"exploration": "x"}, "unknown exploration"), ({"n_models": 50}, "n_models")],
+    [({"metric": "l2"}, "unknown metric"), ({"exploration": "x"}, "unknown exploration"), ({"n_models": 101}, "n_models"), ({"strategy": "x"}, "unknown strategy")],
 )
 def test_bad_observer_config(kw, msg):
     with pytest.raises(RobotomError, match=msg):

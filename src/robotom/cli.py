@@ -93,15 +93,19 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
     click.echo("\n".join(lines), err=True)
 
 
-def _observer_overrides(config, trajectories=None, generations=None, metric=None, exploration=None):
-    from .eea import with_overrides
+def _observer_overrides(config, trajectories=None, generations=None, metric=None, exploration=None, strategy=None):
+    from .eea import strategy_preset, with_overrides
 
-    obs = with_overrides(config.observer, trajectories=trajectories, generations=generations, metric=metric, exploration=exploration)
+    obs = config.observer
+    if strategy is not None:
+        obs = dataclasses.replace(obs, **strategy_preset(strategy))
+    obs = with_overrides(obs, trajectories=trajectories, generations=generations, metric=metric, exploration=exploration)
     obs.validate()
     return dataclasses.replace(config, observer=obs)
 
 
-METRIC = click.option("--metric", type=click.Choice(["position", "delta"]), default=None, help="Trajectory distance: 'delta' is the paper's per-step dx, dy (Figure 3); 'position' compares positions. [default: position]")
+METRIC = click.option("--metric", type=click.Choice(["position", "delta", "blend"]), default=None, help="Trajectory distance: 'delta' is the paper's per-step dx, dy (Figure 3); 'position' compares positions; 'blend' adds both. [default: position]")
+STRATEGY = click.option("--strategy", type=click.Choice(["restarts", "islands", "paper"]), default=None, help="Observer search: 'paper' is the published single-population ES; 'islands' five populations; 'restarts' islands that restart when stalled. [default: restarts]")
 EXPLORATION = click.option("--exploration", type=click.Choice(["eea", "random"]), default=None, help="Next light: where the models disagree most (eea) or at random. [default: eea]")
 
 
@@ -110,16 +114,17 @@ EXPLORATION = click.option("--exploration", type=click.Choice(["eea", "random"])
 @SEED
 @click.option("--scale", type=click.Choice(["quick", "paper"]), default="quick", show_default=True)
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
+@STRATEGY
 @METRIC
 @EXPLORATION
-def run(env: str, seed: int, scale: str, out: str, metric: str | None, exploration: str | None) -> None:
+def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None) -> None:
     """Actor learning, then EEA, then exploitation; writes OUT/report.json."""
     from . import pipeline
     from .config import scale_config
     from .progress import TerminalProgress
 
     world = _world(env)
-    config = _observer_overrides(scale_config(scale, env), metric=metric, exploration=exploration)
+    config = _observer_overrides(scale_config(scale, env), metric=metric, exploration=exploration, strategy=strategy)
     bar = TerminalProgress()
     t0 = time.monotonic()
     try:
@@ -140,9 +145,10 @@ def run(env: str, seed: int, scale: str, out: str, metric: str | None, explorati
 @click.option("--scale", type=click.Choice(["quick", "paper"]), default="quick", show_default=True)
 @SEED
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
+@STRATEGY
 @METRIC
 @EXPLORATION
-def observe(env: str, actor_spec: str, trajectories: int | None, generations: int | None, scale: str, seed: int, out: str, metric: str | None, exploration: str | None) -> None:
+def observe(env: str, actor_spec: str, trajectories: int | None, generations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None) -> None:
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
@@ -151,7 +157,7 @@ def observe(env: str, actor_spec: str, trajectories: int | None, generations: in
 
     world = _world(env)
     actor = load_actor(actor_spec, world)
-    config = _observer_overrides(scale_config(scale, env), trajectories, generations, metric, exploration)
+    config = _observer_overrides(scale_config(scale, env), trajectories, generations, metric, exploration, strategy)
     bar = TerminalProgress()
     t0 = time.monotonic()
     try:
@@ -185,6 +191,59 @@ def simulate(env: str, spec: str, light: tuple[float, float], start: tuple[float
     for i, (x, y, h) in enumerate(traj):
         lines.append(f"{i * world.dt:.6g},{x:.6f},{y:.6f},{h:.6f}")
     click.echo("\n".join(lines))
+
+
+def _choices(allowed: tuple[str, ...]):
+    def convert(ctx: Any, param: Any, value: str | None) -> list[str] | None:
+        if value is None:
+            return None
+        items = [v.strip() for v in value.split(",") if v.strip()]
+        bad = [v for v in items if v not in allowed]
+        if bad or not items:
+            raise click.BadParameter(f"{value!r}: choose from {', '.join(allowed)} (comma-separated)")
+        return items
+
+    return convert
+
+
+@main.command()
+@ENV
+@click.option("--seeds", type=click.IntRange(min=1, max=10000), default=20, show_default=True, help="Observer runs (seeds 0..N-1).")
+@click.option("--strategy", default=None, callback=_choices(("paper", "islands", "restarts")), help="Comma-separated strategies to compare. [default: the default strategy]")
+@click.option("--metric", default=None, callback=_choices(("position", "delta", "blend")), help="Comma-separated trajectory distances to compare.")
+@click.option("--exploration", default=None, callback=_choices(("eea", "random")), help="Comma-separated: eea, random.")
+@click.option("--actor", "actor_spec", default=None, metavar="SPEC", help="A fixed actor (file or MODULE:NAME). [default: each seed's learned actor, as `run` makes it]")
+@click.option("--threshold", type=click.FloatRange(min=0, min_open=True), default=0.1, show_default=True, help="Success: best model's held-out error at most this fraction of the actor's path extent.")
+@click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end.")
+@click.option("--generations", type=click.IntRange(min=1), default=None, help="Estimation generations in all.")
+@click.option("--scale", type=click.Choice(["quick", "paper"]), default="quick", show_default=True)
+@click.option("--out", type=click.Path(file_okay=False), default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
+def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, threshold, trajectories, generations, scale, out) -> None:
+    """Observer reliability over many seeds: success rate, errors, time."""
+    from . import study as st
+    from .actors import load_actor
+    from .config import scale_config
+    from .io import atomic_write_json, atomic_write_text
+    from .progress import TerminalProgress
+
+    world = _world(env)
+    actor = load_actor(actor_spec, world) if actor_spec else None
+    config = _observer_overrides(scale_config(scale, env), trajectories, generations)
+    obs = config.observer
+    variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration])
+    bar = TerminalProgress()
+    try:
+        rows = st.study(world, list(range(seeds)), config, variant_list, actor, threshold, bar)
+    finally:
+        bar.close()
+    summary = st.summarise(rows)
+    table = st.markdown_table(summary, env + (f" ({actor_spec})" if actor_spec else ""))
+    if out:
+        from pathlib import Path
+
+        atomic_write_json(Path(out) / "study.json", {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(), "summary": summary, "rows": rows})
+        atomic_write_text(Path(out) / "study.md", table + "\n")
+    click.echo(table)
 
 
 @main.command()

@@ -18,6 +18,20 @@ trajectories and alternates:
 After the last estimation phase the best ``n_models`` models (five in the
 paper) are returned, best first.
 
+**Strategies** (issue "An observer that does not stall"). ``"paper"`` is the
+algorithm as published: one population of 20, and the ensemble is its top
+five. Measured on the car world, that single population stalls in about
+half of the runs (its models circle near the actor's paths and more
+generations do not rescue them), and its top five are near-copies of one
+model. ``"islands"`` runs ``islands`` independent populations of the same
+ES on the same bank (each phase evaluates all of them in one kernel call);
+the ensemble is the best model of each island, genuinely different models.
+``"restarts"`` does the same and, after each estimation phase, starts an
+island afresh when its best is worse than ``restart_ratio`` times the best
+island's. Only members whose bank distance is within ``ensemble_tolerance``
+(a ratio) of the best one vote in exploration and prediction, so a stalled
+island neither steers the next light nor spoils the ensemble.
+
 The observer never reads the actor: it calls ``observe(scene)`` and gets
 poses back. All randomness comes from the generator passed in.
 """
@@ -40,13 +54,23 @@ ObserveFn = Callable[[Scene], np.ndarray]
 Progress = Callable[[str, int, int], None]
 
 EXPLORATIONS = ("eea", "random")
+STRATEGIES = ("paper", "islands", "restarts")
+
+
+#: the observer's ES for the strategies other than "paper": the Section 3.1
+#: operator with a larger initial step size (0.5 instead of 0.05), since the
+#: actors' weights grow far beyond the initial range (see the README's study)
+ROBUST_ES = ESConfig(init_sigma=0.5)
 
 
 @dataclass(frozen=True)
 class ObserverConfig:
-    """Observer learning and EEA (Sections 3.2-3.3)."""
+    """Observer learning and EEA (Sections 3.2-3.3); defaults: the robust strategy.
 
-    es: ESConfig = field(default_factory=ESConfig)
+    :func:`strategy_preset` gives the paper's settings.
+    """
+
+    es: ESConfig = ROBUST_ES
     hidden: tuple[int, ...] = (4,)  #: the models' hidden layers
     metric: str = "position"  #: "delta" (Figure 3, per-step dx, dy) or "position"
     generations: int = 3000  #: estimation generations in all, split over the cycles
@@ -55,6 +79,15 @@ class ObserverConfig:
     exploration: str = "eea"  #: "eea" (disagreement) or "random" (passive baseline)
     explore_es: ESConfig = field(default_factory=lambda: ESConfig(population=20, init_sigma=0.1))
     explore_generations: int = 20
+    strategy: str = "restarts"  #: "paper", "islands" or "restarts" (see the module docstring)
+    islands: int = 5  #: independent populations ("islands", "restarts")
+    restart_ratio: float = 3.0  #: "restarts": restart an island this much worse than the best
+    #: members within this ratio of the best model's bank distance form the
+    #: ensemble; None: all n_models (the paper's plain ensemble of five)
+    ensemble_tolerance: float | None = 2.0
+
+    def n_islands(self) -> int:
+        return 1 if self.strategy == "paper" else self.islands
 
     def validate(self) -> None:
         from .errors import RobotomError
@@ -67,8 +100,12 @@ class ObserverConfig:
             raise RobotomError("trajectories must be at least 1")
         if self.generations < self.trajectories:
             raise RobotomError("generations must be at least the number of trajectories")
-        if not 1 <= self.n_models <= self.es.population:
-            raise RobotomError("n_models must be between 1 and the population size")
+        if not 1 <= self.n_models <= self.es.population * self.n_islands():
+            raise RobotomError("n_models must be between 1 and the number of individuals")
+        if self.strategy not in STRATEGIES:
+            raise RobotomError(f"unknown strategy {self.strategy!r} (known: {', '.join(STRATEGIES)})")
+        if self.islands < 1:
+            raise RobotomError("islands must be at least 1")
 
     def generations_per_cycle(self) -> int:
         return self.generations // self.trajectories
@@ -78,6 +115,7 @@ class ObserverConfig:
 class EEAResult:
     models: np.ndarray  #: (n_models, N_w), best first
     fitness: np.ndarray  #: their distance on the whole bank
+    members: np.ndarray  #: indices of the models that form the ensemble
     layers: tuple[int, ...]
     placements: np.ndarray  #: (K, d) placements the observer chose
     scene: Scene  #: the bank's scenes
@@ -87,6 +125,18 @@ class EEAResult:
 
     def controllers(self, world: str) -> list[Controller]:
         return [Controller(world, self.layers, m) for m in self.models]
+
+    @property
+    def ensemble(self) -> np.ndarray:
+        """The ensemble members' parameters, best first."""
+        return self.models[self.members]
+
+
+def ensemble_members(fitness: np.ndarray, tolerance: float | None) -> np.ndarray:
+    """Indices of models (sorted best first) within ``tolerance`` x the best distance."""
+    if tolerance is None:
+        return np.arange(fitness.size)
+    return np.flatnonzero(fitness <= tolerance * fitness[0] + 1e-12)
 
 
 class Observer:
@@ -109,21 +159,61 @@ class Observer:
         return fitness
 
     def estimate(
-        self, state: ESState, scene: Scene, traj: np.ndarray, generations: int, rng: np.random.Generator,
+        self,
+        states: list[ESState],
+        scene: Scene,
+        traj: np.ndarray,
+        generations: int,
+        rng: np.random.Generator,
         trace: list[float] | None = None,
-    ) -> ESState:
+    ) -> list[ESState]:
+        """One estimation phase: every island, re-scored on the bank, then evolved.
+
+        All islands' candidates go through the kernel in one batch.
+        """
         fit = self.bank_fitness(scene, traj)
-        state = self.es.evaluate(state, fit)
+        n = len(states)
+        scores = np.split(fit(np.concatenate([s.weights for s in states])), n)
+        states = [replace(s, fitness=np.where(np.isnan(f), np.inf, f)) for s, f in zip(states, scores)]
         k = len(scene)
-
-        def record(s: ESState) -> None:
+        for _ in range(generations):
+            offspring = [self.es.ask(s, rng) for s in states]
+            scores = np.split(fit(np.concatenate([o.weights for o in offspring])), n)
+            states = [self.es.tell(s, o, f) for s, o, f in zip(states, offspring, scores)]
             if trace is not None:
-                trace.append(float(s.fitness.min()) / k)
+                trace.append(min(float(s.fitness.min()) for s in states) / k)
+        return states
 
-        return self.es.run(state, fit, generations, rng, callback=record)
+    def top_models(self, states: list[ESState]) -> tuple[np.ndarray, np.ndarray]:
+        """The best ``n_models`` models and their bank distances, best first.
 
-    def top_models(self, state: ESState) -> np.ndarray:
-        return state.weights[state.order()[: self.config.n_models]]
+        First the best of each island, then the next best of all, so one
+        population (the paper) gives its top ``n_models``.
+        """
+        weights = np.concatenate([s.weights for s in states])
+        fitness = np.concatenate([s.fitness for s in states])
+        pop = states[0].weights.shape[0]
+        leaders = [i * pop + int(np.argmin(s.fitness)) for i, s in enumerate(states)]
+        leaders.sort(key=lambda j: (fitness[j], j))
+        rest = [j for j in np.argsort(fitness, kind="stable") if j not in set(leaders)]
+        chosen = np.array((leaders + rest)[: self.config.n_models])
+        order = np.argsort(fitness[chosen], kind="stable")
+        chosen = chosen[order]
+        return weights[chosen], fitness[chosen]
+
+    def restart(self, states: list[ESState], rng: np.random.Generator) -> tuple[list[ESState], int]:
+        """Start afresh the islands much worse than the best ("restarts")."""
+        if self.config.strategy != "restarts":
+            return states, 0
+        best = min(float(s.fitness.min()) for s in states)
+        out, n = [], 0
+        for s in states:
+            if float(s.fitness.min()) > self.config.restart_ratio * best:
+                out.append(self.es.init(rng))
+                n += 1
+            else:
+                out.append(s)
+        return out, n
 
     # -- exploration --------------------------------------------------------
     def disagreement(self, models: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -162,34 +252,40 @@ class Observer:
         u = random_placements(self.world, 1, rng)  # the first light: no models yet
         scene = decode(self.world, u)
         traj = observe(scene)
-        state = self.es.init(rng)
+        states = [self.es.init(rng) for _ in range(c.n_islands())]
         history: list[dict[str, Any]] = []
         trace: list[float] = []
+        generation = 0
         for cycle in range(c.trajectories):
-            state = self.estimate(state, scene, traj, per_cycle, rng, trace)
-            models = self.top_models(state)
+            states = self.estimate(states, scene, traj, per_cycle, rng, trace)
+            generation += per_cycle
+            models, fitness = self.top_models(states)
+            voters = models[ensemble_members(fitness, c.ensemble_tolerance)]
             entry: dict[str, Any] = {
                 "trajectories": len(scene),
-                "generation": state.generation,
-                "best_distance": float(state.fitness.min()),
+                "generation": generation,
+                "best_distance": float(fitness[0]),
             }
             if heldout is not None:
                 pred = rollout(self.world, models[:1], self.layers, heldout[0])[0]
                 entry["heldout_best"] = float(prediction_error(pred, heldout[1]).mean())
             if cycle < c.trajectories - 1:
-                new_u, dis = self.explore(models, rng)
+                # A lone voter cannot disagree with itself: then all models vote.
+                new_u, dis = self.explore(voters if len(voters) > 1 else models, rng)
                 new_scene = decode(self.world, new_u[None])
                 traj = np.concatenate([traj, observe(new_scene)])
                 scene = scene.concat(new_scene)
                 u = np.concatenate([u, new_u[None]])
                 entry["disagreement"] = dis
+                states, entry["restarts"] = self.restart(states, rng)
             history.append(entry)
             if progress is not None:
                 progress("observer", cycle + 1, c.trajectories)
-        order = state.order()[: c.n_models]
+        models, fitness = self.top_models(states)
         return EEAResult(
-            models=state.weights[order].copy(),
-            fitness=state.fitness[order].copy(),
+            models=models.copy(),
+            fitness=fitness.copy(),
+            members=ensemble_members(fitness, c.ensemble_tolerance),
             layers=self.layers,
             placements=u,
             scene=scene,
@@ -197,6 +293,22 @@ class Observer:
             history=history,
             trace=np.asarray(trace),
         )
+
+
+def strategy_preset(name: str) -> dict[str, Any]:
+    """ObserverConfig fields that make up strategy ``name``.
+
+    ``"paper"`` is Section 3.1-3.3 as published: one population, initial
+    step size 0.05, the plain ensemble of the top five. The others use
+    :data:`ROBUST_ES` and the fitness-gated ensemble.
+    """
+    from .errors import RobotomError
+
+    if name == "paper":
+        return {"strategy": "paper", "es": ESConfig(), "ensemble_tolerance": None}
+    if name in STRATEGIES:
+        return {"strategy": name, "es": ROBUST_ES, "ensemble_tolerance": 2.0}
+    raise RobotomError(f"unknown strategy {name!r} (known: {', '.join(STRATEGIES)})")
 
 
 def with_overrides(config: ObserverConfig, **kw: Any) -> ObserverConfig:

@@ -36,7 +36,7 @@ from .eea import EEAResult, Observer
 from .exploitation import ExploitResult, exploit
 from .io import atomic_write_json
 from .placement import decode, random_placements
-from .prediction import ensemble_mean, mean_step_length, prediction_error, straight_line
+from .prediction import ensemble_mean, ensemble_spread, mean_step_length, prediction_error, straight_line
 from .rollout import rollout
 from .worlds.base import Scene, World
 
@@ -59,7 +59,7 @@ def _generators(seed: int) -> dict[str, np.random.Generator]:
 
 def heldout_errors(world: World, result: EEAResult, scene: Scene, actual: np.ndarray) -> dict[str, Any]:
     """Prediction errors on held-out lights: best model, ensemble, straight line."""
-    pred = rollout(world, result.models, result.layers, scene)
+    pred = rollout(world, result.ensemble, result.layers, scene)
     sle = straight_line(scene, world.steps, mean_step_length(result.trajectories))
     per = {
         "straight_line": prediction_error(sle, actual),
@@ -69,7 +69,24 @@ def heldout_errors(world: World, result: EEAResult, scene: Scene, actual: np.nda
     out: dict[str, Any] = {k: {"mean": float(v.mean()), "per_light": [float(x) for x in v]} for k, v in per.items()}
     extent = np.linalg.norm(actual[..., :2] - actual[:, :1, :2], axis=-1).max(axis=1)
     out["path_extent"] = float(extent.mean())
+    # The ensemble's disagreement as a confidence estimate: does it rank the
+    # held-out lights as the ensemble's actual error does?
+    spread = ensemble_spread(pred)
+    out["confidence"] = {
+        "members": int(pred.shape[0]),
+        "spread_per_light": [float(x) for x in spread],
+        "spearman": spearman(spread, per["tom_ensemble"]) if pred.shape[0] > 1 else None,
+    }
     return out
+
+
+def spearman(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Spearman rank correlation (no ties expected in continuous data)."""
+    if a.size < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
+        return None
+    ra = np.argsort(np.argsort(a)).astype(float)
+    rb = np.argsort(np.argsort(b)).astype(float)
+    return float(np.corrcoef(ra, rb)[0, 1])
 
 
 def _observer_phase(
@@ -108,7 +125,7 @@ def run(world: World, seed: int, config: RunConfig, progress: Progress | None = 
     result, held = _observer_phase(world, actor, config, gens, progress)
     if progress is not None:
         progress("exploitation", 0, 1)
-    ex = exploit(world, lambda s: observe_actor(world, actor, s), result.models, result.layers, config.exploit)
+    ex = exploit(world, lambda s: observe_actor(world, actor, s), result.ensemble, result.layers, config.exploit)
     if progress is not None:
         progress("exploitation", 1, 1)
     report = _base_report(world, seed, config, "run")

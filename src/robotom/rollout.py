@@ -18,7 +18,7 @@ from . import kernels
 from .controller import forward
 from .worlds.base import Scene, World
 
-METRICS = {"delta": 0, "position": 1}
+METRICS = {"delta": 0, "position": 1, "blend": 2}
 
 
 def rollout_reference(
@@ -72,15 +72,19 @@ def distance_reference(model: np.ndarray, actor: np.ndarray, metric: str) -> np.
     """Trajectory distance of models ``(P, K, T+1, 3)`` to the actor ``(K, T+1, 3)``.
 
     ``"delta"`` compares per-step displacements dx, dy (the paper's Figure 3);
-    ``"position"`` compares positions at equal times. Returns ``(P,)``.
+    ``"position"`` compares positions at equal times; ``"blend"`` adds the
+    two. Returns ``(P,)``.
     """
-    if metric == "delta":
+    if metric not in METRICS:
+        raise ValueError(f"unknown metric {metric!r}")
+    total = np.zeros(model.shape[0])
+    if metric in ("delta", "blend"):
         dm = np.diff(model[..., :2], axis=-2)
         da = np.diff(actor[..., :2], axis=-2)
-        return np.abs(dm - da).sum(axis=(-1, -2, -3))
-    if metric == "position":
-        return np.linalg.norm(model[..., 1:, :2] - actor[..., 1:, :2], axis=-1).sum(axis=(-1, -2))
-    raise ValueError(f"unknown metric {metric!r}")
+        total += np.abs(dm - da).sum(axis=(-1, -2, -3))
+    if metric in ("position", "blend"):
+        total += np.linalg.norm(model[..., 1:, :2] - actor[..., 1:, :2], axis=-1).sum(axis=(-1, -2))
+    return total
 
 
 def distance(model: np.ndarray, actor: np.ndarray, metric: str) -> np.ndarray:

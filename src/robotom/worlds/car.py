@@ -21,12 +21,18 @@ in [-0.2, 0.2], so an unevolved network barely moves, and the paper gives
 the actor only 50 generations of 20. We measured (16 seeds, 36 light
 directions) how often such an actor reaches the light from *every*
 direction: with a wheel-like limit of 0.8-1.5 rad, 6-19 % of seeds; with
-``max_steering`` = 3 rad, 40 cm/s, a light at 50 cm and 100 steps of
-0.1 s, 62 %, the best setting found. So the heuristic's "steering angle" is
+``max_steering`` = 3 rad, 40 cm/s and a light at 50 cm, 30-60 %, the best
+settings found. So the heuristic's "steering angle" is
 used as a turn-rate gain up to 3 (the tightest circle, at full steering,
 has a radius of 1/(3 x 0.1) = 3.3 cm), and actor learning retries with a
 fresh population when an actor fails the reach check
 (:mod:`robotom.actor_learning`).
+
+**Horizon.** An actor that has reached the light keeps circling it, and the
+phase of those loops is the part of a path that is hardest to predict. At
+60 steps (6 s) the approach is most of the path: with 100 steps, the paper's
+ES identified the actor (held-out error under 10 % of the path extent) in
+50 % of 10 seeds, with 60 steps in 80 % (``robotom study``, README).
 
 Reversing (negative speed) with positive steering still turns left, since
 the heuristic uses ``|speed|``.
@@ -52,7 +58,7 @@ class CarWorld(World):
     output_names: ClassVar[tuple[str, ...]] = ("speed", "steering")
     kernel_body: ClassVar[int | None] = CAR_BODY
 
-    steps: int = 100
+    steps: int = 60
     light_distance: float = 50.0
     light_distance_range: tuple[float, float] = (35.0, 65.0)
     trap_distance: float = 25.0

@@ -1,0 +1,57 @@
+"""Hand-written actors that are not networks: Braitenberg-style vehicles.
+
+Each is a plain function from a sensor vector ``[left light, right light,
+...]`` (values in [0, 1]) to motor outputs in [-1, 1], usable anywhere an
+actor is taken, e.g. ``robotom observe --env car --actor
+robotom.braitenberg:car_curving``. The observer models them with its
+networks, so they test identification of a controller it cannot represent
+exactly.
+
+* ``car_seeker``: steers towards the brighter side (with a slight left
+  bias, so a light straight behind is not a dead end), slows down as the
+  light gets brighter (a crossed, excitatory vehicle);
+* ``car_curving``: the same with a steering bias that depends on the
+  brightness, so it sweeps wide to the left before closing in: a curve no
+  straight line can guess;
+* ``epuck_seeker``: crossed excitatory wiring, each sensor drives the
+  opposite wheel (the right wheel slightly faster, to break the tie);
+* ``epuck_curving``: crossed wiring with unequal gains, so it spirals in.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _bright(s: np.ndarray) -> float:
+    return float(s[0] + s[1]) / 2.0
+
+
+def car_seeker(s: np.ndarray) -> list[float]:
+    turn = math.tanh(12.0 * (s[0] - s[1]) + 0.1)  # a slight left bias breaks the tie behind it
+    return [0.8 - 0.6 * _bright(s), 0.6 * turn]
+
+
+def car_curving(s: np.ndarray) -> list[float]:
+    b = _bright(s)
+    turn = math.tanh(10.0 * (s[0] - s[1]) + 0.6 - 1.2 * b)
+    return [0.7 - 0.4 * b, 0.5 * turn]
+
+
+def epuck_seeker(s: np.ndarray) -> list[float]:
+    return [min(1.0, 0.2 + 2.0 * s[1]), min(1.0, 0.25 + 2.0 * s[0])]
+
+
+def epuck_curving(s: np.ndarray) -> list[float]:
+    return [min(1.0, 0.45 + 1.2 * s[1]), min(1.0, 0.15 + 2.4 * s[0])]
+
+
+#: name -> world, for the study and the tests
+ACTORS = {
+    "car_seeker": "car",
+    "car_curving": "car",
+    "epuck_seeker": "epuck",
+    "epuck_curving": "epuck",
+}

@@ -1,0 +1,165 @@
+"""How reliably does the observer identify an actor? Runs over many seeds.
+
+For every seed and every variant (strategy x metric x exploration), the
+observer runs EEA against the actor (either one fixed actor, or, by
+default, the actor that ``robotom run --seed S`` would learn) and the study
+records:
+
+* the held-out prediction error of the best model and of the ensemble (cm)
+  and its ratio to the actor's path extent; a run *succeeds* when the best
+  model's ratio is at most ``threshold`` (10 % by default);
+* the exploitation errors of the three strategies and the ToM/SLE ratios;
+* the rank correlation between the ensemble's disagreement and its actual
+  error on the held-out lights (is the confidence estimate informative?);
+* the wall time of the observer.
+
+:func:`summarise` reduces the rows to one line per variant (success rate,
+median and worst held-out error, median ratios, mean time) and
+:func:`markdown_table` prints them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from .actor_learning import learn_actor
+from .actors import Actor, observe_actor
+from .config import RunConfig
+from .eea import strategy_preset
+from .exploitation import exploit
+from .pipeline import _generators, observe
+from .worlds.base import World
+
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass(frozen=True)
+class Variant:
+    strategy: str
+    metric: str
+    exploration: str
+
+    @property
+    def label(self) -> str:
+        return f"{self.strategy}/{self.metric}/{self.exploration}"
+
+
+def variants(strategies: Sequence[str], metrics: Sequence[str], explorations: Sequence[str]) -> list[Variant]:
+    return [Variant(s, m, e) for s, m, e in itertools.product(strategies, metrics, explorations)]
+
+
+def configure(config: RunConfig, variant: Variant) -> RunConfig:
+    obs = dataclasses.replace(
+        config.observer, **strategy_preset(variant.strategy), metric=variant.metric, exploration=variant.exploration
+    )
+    obs.validate()
+    return dataclasses.replace(config, observer=obs)
+
+
+def run_one(world: World, actor: Actor, seed: int, config: RunConfig, threshold: float) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    outcome = observe(world, actor, seed, config)
+    seconds = time.perf_counter() - t0
+    held = outcome.report["heldout"]
+    extent = held["path_extent"]
+    ex = exploit(world, lambda s: observe_actor(world, actor, s), outcome.eea.ensemble, outcome.eea.layers, config.exploit)
+    sle = float(ex.errors["straight_line"].mean())
+    best_ratio = held["tom_single"]["mean"] / extent
+    return {
+        "seed": seed,
+        "heldout_best": held["tom_single"]["mean"],
+        "heldout_ensemble": held["tom_ensemble"]["mean"],
+        "heldout_straight_line": held["straight_line"]["mean"],
+        "path_extent": extent,
+        "best_ratio": best_ratio,
+        "success": bool(best_ratio <= threshold),
+        "exploit_straight_line": sle,
+        "exploit_single": float(ex.errors["tom_single"].mean()),
+        "exploit_ensemble": float(ex.errors["tom_ensemble"].mean()),
+        "confidence_spearman": held["confidence"]["spearman"],
+        "ensemble_members": held["confidence"]["members"],
+        "heldout_by_trajectories": [h.get("heldout_best") for h in outcome.report["history"]],
+        "seconds": seconds,
+    }
+
+
+def study(
+    world: World,
+    seeds: Sequence[int],
+    config: RunConfig,
+    variant_list: Sequence[Variant],
+    actor: Actor | None = None,
+    threshold: float = 0.1,
+    progress: Progress | None = None,
+) -> list[dict[str, Any]]:
+    """One row per (variant, seed); see the module docstring."""
+    rows = []
+    total = len(seeds) * len(variant_list)
+    actors: dict[int, Actor] = {}
+    for i, (variant, seed) in enumerate(itertools.product(variant_list, seeds)):
+        if actor is None and seed not in actors:
+            actors[seed] = learn_actor(world, _generators(seed)["actor"], config.actor)[0]
+        a = actor if actor is not None else actors[seed]
+        row = run_one(world, a, seed, configure(config, variant), threshold)
+        rows.append({"variant": variant.label, **dataclasses.asdict(variant), **row})
+        if progress is not None:
+            progress("study", i + 1, total)
+    return rows
+
+
+def _median(v: list[float]) -> float | None:
+    v = [x for x in v if x is not None]
+    return float(np.median(v)) if v else None
+
+
+def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    out = []
+    for label in dict.fromkeys(r["variant"] for r in rows):
+        rs = [r for r in rows if r["variant"] == label]
+        single = [r["exploit_single"] / r["exploit_straight_line"] for r in rs]
+        ens = [r["exploit_ensemble"] / r["exploit_straight_line"] for r in rs]
+        out.append(
+            {
+                "variant": label,
+                "runs": len(rs),
+                "success_rate": float(np.mean([r["success"] for r in rs])),
+                "heldout_best_median": _median([r["heldout_best"] for r in rs]),
+                "heldout_best_worst": float(max(r["heldout_best"] for r in rs)),
+                "heldout_ensemble_median": _median([r["heldout_ensemble"] for r in rs]),
+                "heldout_straight_line_median": _median([r["heldout_straight_line"] for r in rs]),
+                "path_extent": _median([r["path_extent"] for r in rs]),
+                "exploit_single_ratio_median": _median(single),
+                "exploit_ensemble_ratio_median": _median(ens),
+                "ensemble_not_worse": float(np.mean([e <= s + 1e-9 for e, s in zip(ens, single)])),
+                "confidence_spearman_median": _median([r["confidence_spearman"] for r in rs]),
+                "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
+            }
+        )
+    return out
+
+
+def markdown_table(summary: list[dict[str, Any]], env: str) -> str:
+    def f(x: Any, digits: int = 2) -> str:
+        return "-" if x is None else f"{x:.{digits}f}"
+
+    head = (
+        "| world | strategy/metric/exploration | runs | success | held-out best, median (worst) cm | "
+        "ensemble cm | straight line cm | ToM/SLE single | ToM/SLE ensemble | ens. <= single | "
+        "confidence rho | s/run |"
+    )
+    lines = [head, "|" + "---|" * 12]
+    for s in summary:
+        lines.append(
+            f"| {env} | {s['variant']} | {s['runs']} | {s['success_rate']:.0%} | "
+            f"{f(s['heldout_best_median'])} ({f(s['heldout_best_worst'])}) | {f(s['heldout_ensemble_median'])} | "
+            f"{f(s['heldout_straight_line_median'])} | {f(s['exploit_single_ratio_median'])} | "
+            f"{f(s['exploit_ensemble_ratio_median'])} | {s['ensemble_not_worse']:.0%} | "
+            f"{f(s['confidence_spearman_median'])} | {s['seconds_mean']:.1f} |"
+        )
+    return "\n".join(lines)

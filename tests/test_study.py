@@ -1,0 +1,57 @@
+"""The observer models actors that are not networks; the study command reports it."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from robotom import pipeline
+from robotom.actors import load_actor
+from robotom.braitenberg import ACTORS
+from robotom.cli import main
+from robotom.config import scale_config
+from robotom.worlds import make_world
+
+
+@pytest.mark.parametrize("name", sorted(ACTORS))
+def test_observer_models_hand_written_actors(name):
+    env = ACTORS[name]
+    world = make_world(env)
+    actor = load_actor(f"robotom.braitenberg:{name}", world)
+    report = pipeline.observe(world, actor, 0, scale_config("quick", env)).report
+    held = report["heldout"]
+    # Held-out error of the best model at most 15 % of the actor's path extent,
+    # and better than the straight-line predictor; for the car's curving
+    # vehicle, whose paths a straight line cannot guess, far better.
+    assert held["tom_single"]["mean"] <= 0.15 * held["path_extent"], held["tom_single"]["mean"]
+    assert held["tom_single"]["mean"] < held["straight_line"]["mean"]
+    if name == "car_curving":
+        assert held["tom_single"]["mean"] < 0.5 * held["straight_line"]["mean"]
+
+
+def test_study_command_reports_success_rates(tmp_path):
+    r = CliRunner().invoke(
+        main,
+        ["study", "--env", "epuck", "--seeds", "2", "--strategy", "paper,islands", "--actor", "robotom.braitenberg:epuck_seeker",
+         "--trajectories", "3", "--generations", "150", "--out", str(tmp_path)],
+        catch_exceptions=False,
+    )
+    assert r.exit_code == 0, r.output
+    assert "| epuck (robotom.braitenberg:epuck_seeker) | paper/position/eea | 2 |" in r.stdout
+    data = json.loads((tmp_path / "study.json").read_text())
+    assert [s["variant"] for s in data["summary"]] == ["paper/position/eea", "islands/position/eea"]
+    assert len(data["rows"]) == 4
+    for row in data["rows"]:
+        assert row["success"] == (row["best_ratio"] <= 0.1)
+        assert row["best_ratio"] == pytest.approx(row["heldout_best"] / row["path_extent"])
+        assert len(row["heldout_by_trajectories"]) == 3
+    # One population of the paper vs five islands: the ensemble of islands has several members.
+    members = {r["variant"]: r["ensemble_members"] for r in data["rows"]}
+    assert members["paper/position/eea"] == 5
+    assert (tmp_path / "study.md").read_text().startswith("| world |")
+
+
+def test_study_rejects_unknown_strategy():
+    r = CliRunner().invoke(main, ["study", "--env", "car", "--strategy", "paper,magic"])
+    assert r.exit_code == 2 and "choose from" in r.stderr and "Traceback" not in r.stderr
