@@ -69,3 +69,46 @@ def test_eea_is_deterministic_and_returns_five_models():
 def test_bad_observer_config(kw, msg):
     with pytest.raises(RobotomError, match=msg):
         Observer(make_world("car"), ObserverConfig(**kw))
+
+
+class Killed(Exception):
+    pass
+
+
+def test_checkpointed_eea_killed_part_way_resumes_to_the_same_result(tmp_path):
+    world = make_world("car")
+    actor, _ = learn_actor(world, np.random.default_rng(0))
+    observe = lambda scene: observe_actor(world, actor, scene)
+    cfg = ObserverConfig(generations=60, trajectories=4)
+    whole = Observer(world, cfg).run(observe, np.random.default_rng(3))
+
+    def kill_after_two(phase, done, total):
+        if done == 2:
+            raise Killed
+
+    ckpt = tmp_path / "eea.npz"
+    with pytest.raises(Killed):
+        Observer(world, cfg).run(observe, np.random.default_rng(3), kill_after_two, checkpoint=ckpt)
+    assert ckpt.exists()
+    seen = []
+    # The generator passed on resume is overwritten by the saved one.
+    resumed = Observer(world, cfg).run(observe, np.random.default_rng(12345), lambda p, d, t: seen.append(d), checkpoint=ckpt)
+    assert seen == [3, 4]  # only the missing cycles ran
+    np.testing.assert_array_equal(resumed.models, whole.models)
+    np.testing.assert_array_equal(resumed.trajectories, whole.trajectories)
+    np.testing.assert_array_equal(resumed.trace, whole.trace)
+    assert resumed.history == whole.history
+    assert resumed.cycle_best.shape == (4, 22)
+
+
+def test_checkpoint_from_another_configuration_is_refused(tmp_path):
+    world = make_world("epuck")
+    actor, _ = learn_actor(world, np.random.default_rng(0))
+    observe = lambda scene: observe_actor(world, actor, scene)
+    ckpt = tmp_path / "eea.npz"
+    Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), checkpoint=ckpt)
+    with pytest.raises(RobotomError, match="another world or configuration"):
+        Observer(world, ObserverConfig(generations=40, trajectories=2)).run(observe, np.random.default_rng(0), checkpoint=ckpt)
+    ckpt.write_bytes(b"garbage")
+    with pytest.raises(RobotomError, match="unreadable"):
+        Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), checkpoint=ckpt)

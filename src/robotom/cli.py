@@ -112,7 +112,7 @@ EXPLORATION = click.option("--exploration", type=click.Choice(["eea", "random"])
 @main.command()
 @ENV
 @SEED
-@click.option("--scale", type=click.Choice(["quick", "paper"]), default="quick", show_default=True)
+@click.option("--scale", type=click.Choice(["smoke", "quick", "paper"]), default="quick", show_default=True)
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
 @STRATEGY
 @METRIC
@@ -142,7 +142,7 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @click.option("--actor", "actor_spec", required=True, metavar="SPEC", help="A controller file or a Python callable MODULE:NAME.")
 @click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end. [default: 12]")
 @click.option("--generations", type=click.IntRange(min=1), default=None, help="Estimation generations in all. [default: the scale's]")
-@click.option("--scale", type=click.Choice(["quick", "paper"]), default="quick", show_default=True)
+@click.option("--scale", type=click.Choice(["smoke", "quick", "paper"]), default="quick", show_default=True)
 @SEED
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
 @STRATEGY
@@ -216,7 +216,7 @@ def _choices(allowed: tuple[str, ...]):
 @click.option("--threshold", type=click.FloatRange(min=0, min_open=True), default=0.1, show_default=True, help="Success: best model's held-out error at most this fraction of the actor's path extent.")
 @click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end.")
 @click.option("--generations", type=click.IntRange(min=1), default=None, help="Estimation generations in all.")
-@click.option("--scale", type=click.Choice(["quick", "paper"]), default="quick", show_default=True)
+@click.option("--scale", type=click.Choice(["smoke", "quick", "paper"]), default="quick", show_default=True)
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
 def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, threshold, trajectories, generations, scale, out) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
@@ -244,6 +244,51 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, thres
         atomic_write_json(Path(out) / "study.json", {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(), "summary": summary, "rows": rows})
         atomic_write_text(Path(out) / "study.md", table + "\n")
     click.echo(table)
+
+
+@main.command()
+@click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder; an existing one is resumed.")
+@click.option("--scale", type=click.Choice(["smoke", "quick", "paper"]), default="quick", show_default=True)
+@click.option("--runs", type=click.IntRange(min=1, max=1000), default=5, show_default=True, help="Runs per world (the paper: 5).")
+@click.option("--envs", default="car,car-trap,epuck", show_default=True, help="Comma-separated worlds.")
+@SEED
+@click.option("--workers", type=click.IntRange(min=1), default=None, help="Parallel runs. [default: all cores]")
+@click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True, help="Local process pool, or Ray (pip install 'robotom[ray]').")
+@click.option("--address", default=None, metavar="ADDR", help="With --executor ray: an existing cluster's address.")
+@STRATEGY
+@METRIC
+@click.option("--verbose", is_flag=True, help="Print a line per finished run.")
+def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy, metric, verbose) -> None:
+    """Table 3, Figures 7-12 and EEA vs random, over several runs per world."""
+    import os
+
+    from . import reproduce as rp
+    from .progress import TerminalProgress
+
+    env_list = [e.strip() for e in envs.split(",") if e.strip()]
+    if not env_list:
+        raise click.BadParameter("no world given", param_hint="--envs")
+    for e in env_list:
+        _world(e)
+    if address and executor != "ray":
+        raise click.BadParameter("--address needs --executor ray", param_hint="--address")
+    workers = workers or os.cpu_count() or 1
+    bar = TerminalProgress()
+    t0 = time.monotonic()
+
+    def progress(phase: str, done: int, total: int) -> None:
+        bar(phase, done, total)
+        if verbose and done:
+            click.echo(f"\n{done}/{total} runs done ({time.monotonic() - t0:.0f} s)", err=True)
+
+    try:
+        result = rp.reproduce(out, env_list, runs, scale, seed, workers, executor, address, strategy, metric, progress)
+    finally:
+        bar.close()
+    click.echo(rp.table3_markdown(result["table3"]))
+    click.echo()
+    click.echo(rp.active_vs_passive_markdown(result["active_vs_passive"]))
+    click.echo(f"\nwrote {out}/table3.md, table3.csv, table3.json, active_vs_passive.md, figures/ ({time.monotonic() - t0:.0f} s)", err=True)
 
 
 @main.command()

@@ -1,5 +1,6 @@
 """Run configuration: frozen dataclasses and the two scales.
 
+``smoke`` runs in seconds and learns little: it exercises the plumbing.
 ``quick`` is sized to finish ``robotom run`` in about a minute on one core;
 ``paper`` uses the sizes of Section 4: actor population 20 for 50
 generations, observer population 20 for 30000 generations (the cars, PhysX
@@ -18,10 +19,11 @@ from .eea import ObserverConfig
 from .errors import RobotomError
 from .exploitation import ExploitConfig
 
-SCALES = ("quick", "paper")
+SCALES = ("smoke", "quick", "paper")
 
 #: observer generations (in all, over the EEA cycles) per scale and world
 OBSERVER_GENERATIONS = {
+    "smoke": {"default": 40},
     "quick": {"default": 3000},
     "paper": {"default": 30000, "epuck": 1000},
 }
@@ -46,4 +48,11 @@ def scale_config(scale: str, env: str) -> RunConfig:
         raise RobotomError(f"unknown scale {scale!r} (known: {', '.join(SCALES)})")
     gens = OBSERVER_GENERATIONS[scale]
     generations = gens.get(env, gens["default"])
+    if scale == "smoke":  # seconds: to try the plumbing, not to learn anything
+        return RunConfig(
+            actor=ActorConfig(attempts=1),
+            observer=ObserverConfig(generations=generations, trajectories=3, explore_generations=3),
+            exploit=ExploitConfig(n_traps=100, n_candidates=24),
+            n_heldout=5,
+        )
     return RunConfig(observer=ObserverConfig(generations=generations))

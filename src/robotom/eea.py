@@ -39,12 +39,13 @@ poses back. All randomness comes from the generator passed in.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 from .controller import Controller, layer_sizes, n_params
-from .es import ESConfig, ESState, SelfAdaptiveES
+from .es import ESConfig, ESState, SelfAdaptiveES, state_from_arrays, state_to_arrays
 from .placement import decode, placement_dim, random_placements
 from .prediction import ensemble_spread, prediction_error
 from .rollout import METRICS, distance, rollout
@@ -122,6 +123,7 @@ class EEAResult:
     trajectories: np.ndarray  #: the bank, (K, T + 1, 3)
     history: list[dict[str, Any]]  #: one entry per cycle
     trace: np.ndarray  #: best bank distance per trajectory, every generation
+    cycle_best: np.ndarray  #: (cycles, N_w) the best model after each cycle
 
     def controllers(self, world: str) -> list[Controller]:
         return [Controller(world, self.layers, m) for m in self.models]
@@ -241,58 +243,145 @@ class Observer:
         rng: np.random.Generator,
         progress: Progress | None = None,
         heldout: tuple[Scene, np.ndarray] | None = None,
+        checkpoint: str | Path | None = None,
     ) -> EEAResult:
         """Run EEA against the actor behind ``observe``; see the module docstring.
 
         ``heldout`` (scenes and the actor's trajectories there, never shown
         to the estimation) only feeds the per-cycle history (Figure 8/9 data).
+        With ``checkpoint``, the whole state (bank, populations, generator)
+        is saved there atomically after every cycle, and a run that finds a
+        checkpoint resumes from it: a killed run, resumed, ends with the same
+        result as an uninterrupted one.
         """
         c = self.config
         per_cycle = c.generations_per_cycle()
-        u = random_placements(self.world, 1, rng)  # the first light: no models yet
-        scene = decode(self.world, u)
-        traj = observe(scene)
-        states = [self.es.init(rng) for _ in range(c.n_islands())]
-        history: list[dict[str, Any]] = []
-        trace: list[float] = []
-        generation = 0
-        for cycle in range(c.trajectories):
-            states = self.estimate(states, scene, traj, per_cycle, rng, trace)
-            generation += per_cycle
-            models, fitness = self.top_models(states)
+        st = load_checkpoint(checkpoint, self, rng) if checkpoint is not None else None
+        if st is None:
+            u = random_placements(self.world, 1, rng)  # the first light: no models yet
+            scene = decode(self.world, u)
+            st = EEAState(0, u, scene, observe(scene), [self.es.init(rng) for _ in range(c.n_islands())], [], [], [])
+        while st.cycle < c.trajectories:
+            st.islands = self.estimate(st.islands, st.scene, st.traj, per_cycle, rng, st.trace)
+            models, fitness = self.top_models(st.islands)
+            st.cycle_best.append(models[0].copy())
             voters = models[ensemble_members(fitness, c.ensemble_tolerance)]
             entry: dict[str, Any] = {
-                "trajectories": len(scene),
-                "generation": generation,
+                "trajectories": len(st.scene),
+                "generation": (st.cycle + 1) * per_cycle,
                 "best_distance": float(fitness[0]),
             }
             if heldout is not None:
                 pred = rollout(self.world, models[:1], self.layers, heldout[0])[0]
                 entry["heldout_best"] = float(prediction_error(pred, heldout[1]).mean())
-            if cycle < c.trajectories - 1:
+            if st.cycle < c.trajectories - 1:
                 # A lone voter cannot disagree with itself: then all models vote.
                 new_u, dis = self.explore(voters if len(voters) > 1 else models, rng)
                 new_scene = decode(self.world, new_u[None])
-                traj = np.concatenate([traj, observe(new_scene)])
-                scene = scene.concat(new_scene)
-                u = np.concatenate([u, new_u[None]])
+                st.traj = np.concatenate([st.traj, observe(new_scene)])
+                st.scene = st.scene.concat(new_scene)
+                st.u = np.concatenate([st.u, new_u[None]])
                 entry["disagreement"] = dis
-                states, entry["restarts"] = self.restart(states, rng)
-            history.append(entry)
+                st.islands, entry["restarts"] = self.restart(st.islands, rng)
+            st.history.append(entry)
+            st.cycle += 1
+            if checkpoint is not None:
+                save_checkpoint(checkpoint, st, self, rng)
             if progress is not None:
-                progress("observer", cycle + 1, c.trajectories)
-        models, fitness = self.top_models(states)
+                progress("observer", st.cycle, c.trajectories)
+        models, fitness = self.top_models(st.islands)
         return EEAResult(
             models=models.copy(),
             fitness=fitness.copy(),
             members=ensemble_members(fitness, c.ensemble_tolerance),
             layers=self.layers,
-            placements=u,
-            scene=scene,
-            trajectories=traj,
-            history=history,
-            trace=np.asarray(trace),
+            placements=st.u,
+            scene=st.scene,
+            trajectories=st.traj,
+            history=st.history,
+            trace=np.asarray(st.trace),
+            cycle_best=np.asarray(st.cycle_best),
         )
+
+
+@dataclass
+class EEAState:
+    """Everything EEA needs to continue after ``cycle`` completed cycles."""
+
+    cycle: int
+    u: np.ndarray
+    scene: Scene
+    traj: np.ndarray
+    islands: list[ESState]
+    history: list[dict[str, Any]]
+    trace: list[float]
+    cycle_best: list[np.ndarray]
+
+
+def _fingerprint(observer: Observer) -> str:
+    import dataclasses
+    import json
+
+    return json.dumps(
+        {"world": observer.world.describe(), "config": dataclasses.asdict(observer.config)}, sort_keys=True, default=str
+    )
+
+
+def save_checkpoint(path: str | Path, st: EEAState, observer: Observer, rng: np.random.Generator) -> None:
+    """Write the EEA state and the generator's state atomically (``.npz``, no pickle)."""
+    import io
+    import json
+
+    from .io import atomic_write_bytes
+
+    arrays: dict[str, np.ndarray] = {
+        "cycle": np.asarray(st.cycle),
+        "u": st.u,
+        "lights": st.scene.lights,
+        "traps": st.scene.traps,
+        "starts": st.scene.starts,
+        "traj": st.traj,
+        "trace": np.asarray(st.trace, dtype=np.float64),
+        "cycle_best": np.asarray(st.cycle_best, dtype=np.float64),
+        "n_islands": np.asarray(len(st.islands)),
+        "meta": np.asarray(json.dumps({"history": st.history, "rng": rng.bit_generator.state, "fingerprint": _fingerprint(observer)})),
+    }
+    for i, s in enumerate(st.islands):
+        arrays.update(state_to_arrays(s, f"island{i}_"))
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_checkpoint(path: str | Path, observer: Observer, rng: np.random.Generator) -> EEAState | None:
+    """The state saved at ``path`` (and ``rng`` set to its saved state), or None if absent."""
+    import json
+
+    from .errors import RobotomError
+
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            a = {k: z[k] for k in z.files}
+        meta = json.loads(str(a["meta"]))
+    except (OSError, ValueError, KeyError) as exc:
+        raise RobotomError(f"checkpoint {path} is unreadable ({exc}); delete it to start afresh") from None
+    if meta["fingerprint"] != _fingerprint(observer):
+        raise RobotomError(f"checkpoint {path} was made with another world or configuration; delete it to start afresh")
+    rng.bit_generator.state = meta["rng"]
+    n = int(a["n_islands"])
+    return EEAState(
+        cycle=int(a["cycle"]),
+        u=a["u"],
+        scene=Scene(a["lights"], a["traps"], a["starts"]),
+        traj=a["traj"],
+        islands=[state_from_arrays(a, f"island{i}_") for i in range(n)],
+        history=meta["history"],
+        trace=list(a["trace"]),
+        cycle_best=list(a["cycle_best"]),
+    )
 
 
 def strategy_preset(name: str) -> dict[str, Any]:

@@ -51,9 +51,10 @@ class Outcome:
     exploitation: ExploitResult | None = None
 
 
-def _generators(seed: int) -> dict[str, np.random.Generator]:
+def _generators(seed: int | np.random.SeedSequence) -> dict[str, np.random.Generator]:
     names = ("actor", "observer", "heldout")
-    children = np.random.SeedSequence(seed).spawn(len(names))
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    children = ss.spawn(len(names))
     return {n: np.random.default_rng(c) for n, c in zip(names, children)}
 
 
@@ -90,7 +91,12 @@ def spearman(a: np.ndarray, b: np.ndarray) -> float | None:
 
 
 def _observer_phase(
-    world: World, actor: Actor, config: RunConfig, gens: dict[str, np.random.Generator], progress: Progress | None
+    world: World,
+    actor: Actor,
+    config: RunConfig,
+    gens: dict[str, np.random.Generator],
+    progress: Progress | None,
+    checkpoint: str | Path | None = None,
 ) -> tuple[EEAResult, dict[str, Any]]:
     def observe_fn(scene: Scene) -> np.ndarray:
         return observe_actor(world, actor, scene)
@@ -98,31 +104,47 @@ def _observer_phase(
     held_scene = decode(world, random_placements(world, config.n_heldout, gens["heldout"]))
     held_actual = observe_fn(held_scene)
     result = Observer(world, config.observer).run(
-        observe_fn, gens["observer"], progress, heldout=(held_scene, held_actual)
+        observe_fn, gens["observer"], progress, heldout=(held_scene, held_actual), checkpoint=checkpoint
     )
     return result, heldout_errors(world, result, held_scene, held_actual)
 
 
-def _base_report(world: World, seed: int, config: RunConfig, command: str) -> dict[str, Any]:
+def _seed_value(seed: int | np.random.SeedSequence) -> Any:
+    if isinstance(seed, np.random.SeedSequence):
+        return {"entropy": int(seed.entropy), "spawn_key": [int(k) for k in seed.spawn_key]}
+    return int(seed)
+
+
+def _base_report(world: World, seed: int | np.random.SeedSequence, config: RunConfig, command: str) -> dict[str, Any]:
     return {
         "command": command,
         "env": world.name,
-        "seed": int(seed),
+        "seed": _seed_value(seed),
         "version": __version__,
         "world": world.describe(),
         "config": config.to_dict(),
     }
 
 
-def run(world: World, seed: int, config: RunConfig, progress: Progress | None = None) -> Outcome:
-    """Actor learning, EEA, exploitation; see the module docstring."""
+def run(
+    world: World,
+    seed: int | np.random.SeedSequence,
+    config: RunConfig,
+    progress: Progress | None = None,
+    checkpoint: str | Path | None = None,
+) -> Outcome:
+    """Actor learning, EEA, exploitation; see the module docstring.
+
+    With ``checkpoint``, EEA saves its state there after every cycle and
+    resumes from it (see :meth:`robotom.eea.Observer.run`).
+    """
     gens = _generators(seed)
     if progress is not None:
         progress("actor", 0, 1)
     actor, actor_record = learn_actor(world, gens["actor"], config.actor)
     if progress is not None:
         progress("actor", 1, 1)
-    result, held = _observer_phase(world, actor, config, gens, progress)
+    result, held = _observer_phase(world, actor, config, gens, progress, checkpoint)
     if progress is not None:
         progress("exploitation", 0, 1)
     ex = exploit(world, lambda s: observe_actor(world, actor, s), result.ensemble, result.layers, config.exploit)
@@ -138,11 +160,16 @@ def run(world: World, seed: int, config: RunConfig, progress: Progress | None = 
 
 
 def observe(
-    world: World, actor: Actor, seed: int, config: RunConfig, progress: Progress | None = None
+    world: World,
+    actor: Actor,
+    seed: int | np.random.SeedSequence,
+    config: RunConfig,
+    progress: Progress | None = None,
+    checkpoint: str | Path | None = None,
 ) -> Outcome:
     """EEA against a given actor, with held-out prediction errors."""
     gens = _generators(seed)
-    result, held = _observer_phase(world, actor, config, gens, progress)
+    result, held = _observer_phase(world, actor, config, gens, progress, checkpoint)
     report = _base_report(world, seed, config, "observe")
     report["actor"] = {"spec": getattr(actor, "name", "controller")}
     report["heldout"] = held

@@ -27,7 +27,8 @@ class TerminalProgress:
         frac = done / total if total else 1.0
         filled = int(round(frac * self.width))
         elapsed = time.monotonic() - self.start
-        line = f"\r{phase:<13} [{'#' * filled}{'.' * (self.width - filled)}] {done}/{total}  {elapsed:6.1f}s"
+        eta = f"  ~{elapsed / done * (total - done):.0f}s left" if 0 < done < total else ""
+        line = f"\r{phase:<13} [{'#' * filled}{'.' * (self.width - filled)}] {done}/{total}  {elapsed:6.1f}s{eta}   "
         if line != self._last:
             self.stream.write(line)
             self.stream.flush()
