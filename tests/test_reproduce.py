@@ -1,0 +1,121 @@
+"""`robotom reproduce`: tables, resume, executors."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from click.testing import CliRunner
+
+from robotom import reproduce as rp
+from robotom.cli import main
+
+FILES = ["runs/car/run_01/report.json", "runs/epuck/run_00/data.npz", "table3.json", "table3.csv", "active_vs_passive.json"]
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro") / "one_worker"
+    result = rp.reproduce(out, ["car", "epuck"], runs=2, scale="smoke", workers=1)
+    return out, result
+
+
+def test_table3_has_ours_beside_the_papers(smoke):
+    out, result = smoke
+    t3 = json.loads((out / "table3.json").read_text())
+    assert set(t3) == {"car", "epuck"}
+    for env, row in t3.items():
+        for k in ("straight_line", "tom_single", "tom_ensemble"):
+            assert len(row[k]["runs"]) == 2
+            assert row[k]["mean"] == pytest.approx(sum(row[k]["runs"]) / 2)
+            assert row[k]["se"] == pytest.approx(abs(row[k]["runs"][0] - row[k]["runs"][1]) / 2)
+        assert row["ratio"]["tom_single"] == pytest.approx(row["tom_single"]["mean"] / row["straight_line"]["mean"])
+    assert t3["car"]["paper"]["straight_line"] == {"mean": 5.93, "se": 0.54}
+    assert t3["epuck"]["paper"]["ratio"]["tom_single"] == pytest.approx(0.083, abs=0.001)
+    md = (out / "table3.md").read_text()
+    assert "car (PhysX)" in md and "epuck (EnKi)" in md and "5.93 ± 0.54" in md
+    csv = (out / "table3.csv").read_text().splitlines()
+    assert csv[0] == "world,source,strategy,mean,se,ratio_to_straight_line,runs" and len(csv) == 1 + 2 * 3 * 2
+    avp = json.loads((out / "active_vs_passive.json").read_text())
+    assert avp["car"]["curves"]["eea"]["trajectories"] == [1, 2, 3]
+    assert set(avp["car"]["needed"]) == {"eea", "random"}
+
+
+def test_figures_are_written(smoke):
+    out, result = smoke
+    names = sorted(os.path.basename(p) for p in result["figures"])
+    for fig in ("fig7", "fig8", "fig9", "fig11", "fig12", "fig_eea_vs_random"):
+        assert any(n.startswith(fig) for n in names), names
+    for p in result["figures"]:
+        assert open(p, "rb").read(4) == b"\x89PNG"
+
+
+def test_results_do_not_depend_on_the_number_of_workers(smoke, tmp_path):
+    out, _ = smoke
+    rp.reproduce(tmp_path, ["car", "epuck"], runs=2, scale="smoke", workers=2, figures=False)
+    for f in FILES:
+        assert (tmp_path / f).read_bytes() == (out / f).read_bytes(), f
+
+
+def test_finished_runs_are_skipped_and_missing_ones_redone(smoke, tmp_path):
+    out, _ = smoke
+    rp.reproduce(tmp_path, ["car"], runs=2, scale="smoke", figures=False)
+    done = tmp_path / "runs/car/run_00/report.json"
+    stamp = done.stat().st_mtime_ns
+    (tmp_path / "runs/car/run_01/report.json").unlink()
+    rp.reproduce(tmp_path, ["car"], runs=2, scale="smoke", figures=False)
+    assert done.stat().st_mtime_ns == stamp
+    assert (tmp_path / "runs/car/run_01/report.json").read_bytes() == (out / "runs/car/run_01/report.json").read_bytes()
+
+
+def test_a_run_killed_part_way_resumes_to_the_same_result(tmp_path):
+    cmd = [sys.executable, "-m", "robotom.cli", "reproduce", "--scale", "quick", "--strategy", "paper", "--runs", "1",
+           "--envs", "car", "--workers", "1"]
+    proc = subprocess.Popen(cmd + ["--out", str(tmp_path / "killed")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ckpt = tmp_path / "killed/runs/car/run_00/eea.ckpt.npz"
+    deadline = time.monotonic() + 120
+    while not ckpt.exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert ckpt.exists(), "no checkpoint appeared before the kill"
+    assert not (tmp_path / "killed/runs/car/run_00/report.json").exists()
+    subprocess.run(cmd + ["--out", str(tmp_path / "killed")], check=True, capture_output=True)
+    assert not ckpt.exists()  # cleaned up once the run finished
+    subprocess.run(cmd + ["--out", str(tmp_path / "whole")], check=True, capture_output=True)
+    for f in ("runs/car/run_00/report.json", "runs/car/run_00/data.npz", "table3.json"):
+        assert (tmp_path / "killed" / f).read_bytes() == (tmp_path / "whole" / f).read_bytes(), f
+
+
+@pytest.fixture(scope="module")
+def ray_instance():
+    ray = pytest.importorskip("ray")
+    os.environ.setdefault("RAY_AUTH_MODE", "disabled")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=100 * 1024 * 1024)
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_executor_matches_the_local_one(smoke, tmp_path, ray_instance):
+    out, _ = smoke
+    rp.reproduce(tmp_path, ["car", "epuck"], runs=2, scale="smoke", workers=2, executor="ray", figures=False)
+    for f in FILES:
+        assert (tmp_path / f).read_bytes() == (out / f).read_bytes(), f
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["--envs", "car,venus"], "unknown world 'venus'"),
+        (["--runs", "0"], "--runs"),
+        (["--address", "1.2.3.4:6379"], "--address needs --executor ray"),
+        (["--executor", "dask"], "--executor"),
+    ],
+)
+def test_reproduce_bad_options(args, fragment, tmp_path):
+    r = CliRunner().invoke(main, ["reproduce", "--out", str(tmp_path / "o"), "--scale", "smoke", *args])
+    assert r.exit_code == 2 and fragment in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()
