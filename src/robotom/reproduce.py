@@ -140,6 +140,13 @@ def _init_worker() -> None:
     numba.set_num_threads(1)
 
 
+def _expected_cost(task: Task) -> float:
+    from .worlds import make_world
+
+    config = _config(task)
+    return make_world(task.env).steps * config.observer.generations * config.observer.n_islands()
+
+
 def execute_local(tasks: Sequence[Task], workers: int, progress: Progress | None) -> list[dict[str, Any]]:
     """Run tasks in a local process pool (in this process when ``workers`` is 1)."""
     results: list[dict[str, Any] | None] = [None] * len(tasks)
@@ -155,8 +162,10 @@ def execute_local(tasks: Sequence[Task], workers: int, progress: Progress | None
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
+    # The longest runs first, so that no worker is left alone with one at the end.
+    order = sorted(range(len(tasks)), key=lambda i: -_expected_cost(tasks[i]))
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
-        futures = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
+        futures = {pool.submit(run_task, tasks[i]): i for i in order}
         for done, fut in enumerate(cf.as_completed(futures), start=1):
             results[futures[fut]] = fut.result()
             if progress is not None:
@@ -187,7 +196,10 @@ def execute_ray(tasks: Sequence[Task], workers: int, address: str | None, progre
         started = True
     try:
         remote = ray.remote(num_cpus=1)(_ray_task)
-        refs = [remote.remote(t) for t in tasks]
+        order = sorted(range(len(tasks)), key=lambda i: -_expected_cost(tasks[i]))
+        refs = [None] * len(tasks)
+        for i in order:
+            refs[i] = remote.remote(tasks[i])
         index = {r: i for i, r in enumerate(refs)}
         results: list[dict[str, Any] | None] = [None] * len(tasks)
         pending = list(refs)
