@@ -50,9 +50,9 @@ from .placement import decode, placement_dim, random_placements
 from .prediction import ensemble_spread, prediction_error
 from .rollout import METRICS, distance, rollout
 from .worlds.base import Scene, World
+from .progress import Progress
 
 ObserveFn = Callable[[Scene], np.ndarray]
-Progress = Callable[[str, int, int], None]
 
 EXPLORATIONS = ("eea", "random")
 STRATEGIES = ("paper", "islands", "restarts")

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -39,8 +39,8 @@ from .placement import decode, random_placements
 from .prediction import ensemble_mean, ensemble_spread, mean_step_length, prediction_error, straight_line
 from .rollout import rollout
 from .worlds.base import Scene, World
+from .progress import Progress
 
-Progress = Callable[[str, int, int], None]
 
 
 @dataclass(frozen=True)
@@ -153,8 +153,7 @@ def run(
     report = _base_report(world, seed, config, "run")
     report["errors"] = ex.summary()
     report["heldout"] = held
-    report["actor"] = {k: v for k, v in actor_record.items() if k != "fitness_history"}
-    report["actor"]["fitness_history"] = actor_record["fitness_history"]
+    report["actor"] = actor_record
     report["history"] = result.history
     return Outcome(report, result, actor, ex)
 

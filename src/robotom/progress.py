@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import TextIO
+from typing import Callable, TextIO
+
+#: ``progress(phase, done, total)``: how the library reports progress
+Progress = Callable[[str, int, int], None]
 
 
 class TerminalProgress:

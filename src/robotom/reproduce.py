@@ -32,7 +32,7 @@ import math
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -40,6 +40,7 @@ from .config import scale_config
 from .eea import strategy_preset
 from .errors import RobotomError
 from .io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from .progress import Progress
 
 STRATEGY_KEYS = ("straight_line", "tom_single", "tom_ensemble")
 
@@ -50,7 +51,6 @@ PAPER_TABLE3: dict[str, dict[str, Any]] = {
     "epuck": {"label": "EnKi", "straight_line": [10.75, 1.26], "tom_single": [0.89, 0.30], "tom_ensemble": [29.08, 5.75]},
 }
 
-Progress = Callable[[str, int, int], None]
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ import dataclasses
 import itertools
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -35,8 +35,8 @@ from .eea import strategy_preset
 from .exploitation import exploit
 from .pipeline import _generators, observe
 from .worlds.base import World
+from .progress import Progress
 
-Progress = Callable[[str, int, int], None]
 
 
 @dataclass(frozen=True)
