@@ -419,27 +419,35 @@ def _normalised(trace: np.ndarray) -> np.ndarray:
 
 
 def fig8_observer_progress(runs: Mapping[str, list[RunData]]) -> Any:
-    """Figure 8: EEA's total error against generation, normalised per run, mean of runs."""
+    """Figure 8: total error on a fixed set of lights against generation.
+
+    The paper's total error is the trajectory distance between actor and
+    model summed over all possible light positions, so it is measured on one
+    fixed set: here the run's held-out lights (mean distance of the best
+    model's paths to the actor's, after each EEA cycle), normalised by its
+    value after the first cycle, mean over runs.
+    """
     worlds = _ordered(runs)
     fig, axes = _new_figure(1, 1, PANEL * 1.6, PANEL)
     ax = axes[0, 0]
     log_ok = True
     for i, (env, rs, _) in enumerate(worlds):
-        g = min(r.trace.size for r in rs)
-        if g == 0:
+        n = min(len(r.history) for r in rs)
+        if n == 0:
             continue
-        ys = [_normalised(r.trace[:g]) for r in rs]
+        x = np.array([float(h.get("generation", c + 1)) for c, h in enumerate(rs[0].history[:n])])
+        ys = [_normalised(np.array([float(h["heldout_best"]) for h in r.history[:n]])) for r in rs]
         log_ok &= all(np.all(y[np.isfinite(y)] > 0) for y in ys)
-        _band(ax, np.arange(1, g + 1), ys, PALETTE[i % len(PALETTE)], f"{env} (mean of {len(rs)} runs)")
+        _band(ax, x, ys, PALETTE[i % len(PALETTE)], f"{env} (mean of {len(rs)} runs)", marker="o", ms=3)
     if log_ok:
         ax.set_yscale("log")
     ax.set_xlabel("generation")
-    ax.set_ylabel("total error / its first value")
+    ax.set_ylabel("total error / its value after cycle 1")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.suptitle(
-        "Figure 8. Progress of observer learning (EEA): best model's trajectory distance\n"
-        "per banked trajectory, normalised per run; band = min..max over runs", fontsize=10,
+        "Figure 8. Progress of observer learning (EEA): best model's error on a fixed\n"
+        "set of held-out lights after each cycle, normalised per run; band = min..max over runs", fontsize=10,
     )
     return fig
 
