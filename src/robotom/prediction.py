@@ -1,6 +1,6 @@
 """Predicting the actor: the models' trajectories, ensembles, the baseline.
 
-* :func:`predict` runs a set of models (the ensemble members) on scenes;
+* the models' paths come from :func:`robotom.rollout.rollout`;
 * :func:`ensemble_mean` is the ensemble's prediction, the mean position of
   its members at every step, and :func:`ensemble_spread` its disagreement
   (mean distance of the members from that mean), the confidence estimate
@@ -14,17 +14,10 @@
 
 from __future__ import annotations
 
-from typing import Sequence
 
 import numpy as np
 
-from .rollout import rollout
-from .worlds.base import Scene, World
-
-
-def predict(world: World, models: np.ndarray, layers: Sequence[int], scene: Scene) -> np.ndarray:
-    """Trajectories ``(M, K, T + 1, 3)`` of ``M`` models."""
-    return rollout(world, np.atleast_2d(models), layers, scene)
+from .worlds.base import Scene
 
 
 def ensemble_mean(pred: np.ndarray) -> np.ndarray:
