@@ -38,6 +38,9 @@ poses back. All randomness comes from the generator passed in.
 
 from __future__ import annotations
 
+import dataclasses
+import io
+import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
@@ -45,7 +48,9 @@ from typing import Any, Callable
 import numpy as np
 
 from .controller import Controller, layer_sizes, n_params
+from .errors import RobotomError
 from .es import ESConfig, ESState, SelfAdaptiveES, state_from_arrays, state_to_arrays
+from .io import atomic_write_bytes
 from .placement import decode, placement_dim, random_placements
 from .prediction import ensemble_spread, prediction_error
 from .rollout import METRICS, distance, rollout
@@ -91,8 +96,6 @@ class ObserverConfig:
         return 1 if self.strategy == "paper" else self.islands
 
     def validate(self) -> None:
-        from .errors import RobotomError
-
         if self.metric not in METRICS:
             raise RobotomError(f"unknown metric {self.metric!r} (known: {', '.join(METRICS)})")
         if self.exploration not in EXPLORATIONS:
@@ -319,9 +322,6 @@ class EEAState:
 
 
 def _fingerprint(observer: Observer) -> str:
-    import dataclasses
-    import json
-
     return json.dumps(
         {"world": observer.world.describe(), "config": dataclasses.asdict(observer.config)}, sort_keys=True, default=str
     )
@@ -329,11 +329,6 @@ def _fingerprint(observer: Observer) -> str:
 
 def save_checkpoint(path: str | Path, st: EEAState, observer: Observer, rng: np.random.Generator) -> None:
     """Write the EEA state and the generator's state atomically (``.npz``, no pickle)."""
-    import io
-    import json
-
-    from .io import atomic_write_bytes
-
     arrays: dict[str, np.ndarray] = {
         "cycle": np.asarray(st.cycle),
         "u": st.u,
@@ -355,10 +350,6 @@ def save_checkpoint(path: str | Path, st: EEAState, observer: Observer, rng: np.
 
 def load_checkpoint(path: str | Path, observer: Observer, rng: np.random.Generator) -> EEAState | None:
     """The state saved at ``path`` (and ``rng`` set to its saved state), or None if absent."""
-    import json
-
-    from .errors import RobotomError
-
     path = Path(path)
     if not path.exists():
         return None
@@ -391,8 +382,6 @@ def strategy_preset(name: str) -> dict[str, Any]:
     step size 0.05, the plain ensemble of the top five. The others use
     :data:`ROBUST_ES` and the fitness-gated ensemble.
     """
-    from .errors import RobotomError
-
     if name == "paper":
         return {"strategy": "paper", "es": ESConfig(), "ensemble_tolerance": None}
     if name in STRATEGIES:

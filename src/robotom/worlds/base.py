@@ -233,6 +233,16 @@ class World:
         }
 
 
+def advance(poses: np.ndarray, v: np.ndarray, turn: np.ndarray, dt: float) -> np.ndarray:
+    """Explicit Euler step shared by the bodies: move ``v dt`` along the old heading, then turn."""
+    h = poses[..., 2]
+    new = np.empty(np.broadcast_shapes(poses.shape, v.shape + (3,)))
+    new[..., 0] = poses[..., 0] + v * dt * np.cos(h)
+    new[..., 1] = poses[..., 1] + v * dt * np.sin(h)
+    new[..., 2] = h + turn
+    return new
+
+
 def check_outputs(out: Any, n_outputs: int, name: str) -> np.ndarray:
     """Validate an actor's motor output and clip it to [-1, 1]."""
     try:

@@ -45,7 +45,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .base import SensorConfig, World
+from .base import SensorConfig, World, advance
 
 CAR_BODY = 0  # body code in robotom.kernels
 
@@ -69,13 +69,8 @@ class CarWorld(World):
     def move(self, poses: np.ndarray, outputs: np.ndarray) -> np.ndarray:
         v = self.max_speed * outputs[..., 0]  # cm/s
         steer = self.max_steering * outputs[..., 1]  # rad, + turns left
-        h = poses[..., 2]
-        new = np.empty(np.broadcast_shapes(poses.shape, v.shape + (3,)))
-        new[..., 0] = poses[..., 0] + v * self.dt * np.cos(h)
-        new[..., 1] = poses[..., 1] + v * self.dt * np.sin(h)
         # Section 4: d_alpha = 100 |speed[m/s]| steer dt^2 = |v[cm/s]| steer dt^2
-        new[..., 2] = h + np.abs(v) * steer * self.dt * self.dt
-        return new
+        return advance(poses, v, np.abs(v) * steer * self.dt * self.dt, self.dt)
 
     def body_params(self) -> np.ndarray:
         return np.array([self.dt, self.max_speed, self.max_steering], dtype=np.float64)

@@ -15,7 +15,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .base import SensorConfig, World
+from .base import SensorConfig, World, advance
 
 EPUCK_BODY = 1  # body code in robotom.kernels
 
@@ -45,12 +45,7 @@ class EpuckWorld(World):
         vr = self.max_wheel_speed * outputs[..., 1]
         v = 0.5 * (vl + vr)
         omega = (vr - vl) / self.axle
-        h = poses[..., 2]
-        new = np.empty(np.broadcast_shapes(poses.shape, v.shape + (3,)))
-        new[..., 0] = poses[..., 0] + v * self.dt * np.cos(h)
-        new[..., 1] = poses[..., 1] + v * self.dt * np.sin(h)
-        new[..., 2] = h + omega * self.dt
-        return new
+        return advance(poses, v, omega * self.dt, self.dt)
 
     def body_params(self) -> np.ndarray:
         return np.array([self.dt, self.max_wheel_speed, self.axle], dtype=np.float64)
