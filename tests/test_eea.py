@@ -1,11 +1,14 @@
 """Exploration chooses informative lights; EEA returns what it promises."""
 
+import dataclasses
+import sys
+
 import numpy as np
 import pytest
 
 from robotom.actor_learning import learn_actor
 from robotom.actors import observe_actor
-from robotom.eea import Observer, ObserverConfig
+from robotom.eea import Observer, ObserverConfig, strategy_preset
 from robotom.errors import RobotomError
 from robotom.placement import decode, placement_dim, random_placements
 from robotom.worlds import make_world
@@ -14,9 +17,9 @@ from robotom.worlds import make_world
 @pytest.mark.parametrize("name", ["car", "car-trap"])
 def test_exploration_finds_more_disagreement_than_random_lights(name):
     world = make_world(name)
-    obs = Observer(world, ObserverConfig())
+    obs = Observer(world, ObserverConfig(strategy="restarts"))
     rng = np.random.default_rng(0)
-    # Five different, partly trained models.
+    # Five different, partly trained models (one ES population).
     actor, _ = learn_actor(world, np.random.default_rng(1))
     scene = decode(world, random_placements(world, 2, rng))
     traj = observe_actor(world, actor, scene)
@@ -50,11 +53,12 @@ def test_placements_decode_inside_the_allowed_ranges():
     assert rt.min() >= 0.5 * world.trap_distance - 1e-9 and rt.max() <= 1.5 * world.trap_distance + 1e-9
 
 
-def test_eea_is_deterministic_and_returns_five_models():
+@pytest.mark.parametrize("strategy", ["lm", "paper", "islands", "restarts", "cmaes"])
+def test_eea_is_deterministic_and_returns_five_models(strategy):
     world = make_world("epuck")
     actor, _ = learn_actor(world, np.random.default_rng(0))
     observe = lambda scene: observe_actor(world, actor, scene)
-    cfg = ObserverConfig(generations=60, trajectories=3)
+    cfg = dataclasses.replace(ObserverConfig(generations=60, trajectories=3, lm_iterations=5), **strategy_preset(strategy))
     a = Observer(world, cfg).run(observe, np.random.default_rng(9))
     b = Observer(world, cfg).run(observe, np.random.default_rng(9))
     np.testing.assert_array_equal(a.models, b.models)
@@ -75,11 +79,12 @@ class Killed(Exception):
     pass
 
 
-def test_checkpointed_eea_killed_part_way_resumes_to_the_same_result(tmp_path):
+@pytest.mark.parametrize("strategy", ["lm", "restarts", "cmaes"])
+def test_checkpointed_eea_killed_part_way_resumes_to_the_same_result(tmp_path, strategy):
     world = make_world("car")
     actor, _ = learn_actor(world, np.random.default_rng(0))
     observe = lambda scene: observe_actor(world, actor, scene)
-    cfg = ObserverConfig(generations=60, trajectories=4)
+    cfg = ObserverConfig(generations=60, trajectories=4, lm_iterations=5, strategy=strategy)
     whole = Observer(world, cfg).run(observe, np.random.default_rng(3))
 
     def kill_after_two(phase, done, total):
@@ -112,3 +117,30 @@ def test_checkpoint_from_another_configuration_is_refused(tmp_path):
     ckpt.write_bytes(b"garbage")
     with pytest.raises(RobotomError, match="unreadable"):
         Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), checkpoint=ckpt)
+
+
+def test_lm_strategy_identifies_a_learned_actor_where_the_paper_es_stalls():
+    # The default observer on a budget of seconds: its best model predicts
+    # the actor's paths on lights it never saw to within 2 % of their extent.
+    world = make_world("car-trap")
+    actor, _ = learn_actor(world, np.random.default_rng(0))
+    observe = lambda scene: observe_actor(world, actor, scene)
+    held = decode(world, random_placements(world, 10, np.random.default_rng(1)))
+    actual = observe(held)
+    extent = np.linalg.norm(actual[..., :2], axis=-1).max(axis=1).mean()
+    res = Observer(world, ObserverConfig(trajectories=8, lm_iterations=30)).run(observe, np.random.default_rng(2))
+    from robotom.prediction import prediction_error
+    from robotom.rollout import rollout
+
+    err = prediction_error(rollout(world, res.models[:1], res.layers, held)[0], actual).mean()
+    assert err < 0.02 * extent
+    assert res.members.size >= 2  # genuinely different models, each fitting the bank
+
+
+def test_cmaes_strategy_without_pycma_says_how_to_install_it(monkeypatch):
+    monkeypatch.setitem(sys.modules, "cma", None)  # import cma now raises ImportError
+    world = make_world("car")
+    with pytest.raises(RobotomError, match=r"pip install 'robotom\[cma\]'"):
+        Observer(world, ObserverConfig(strategy="cmaes", trajectories=2)).run(
+            lambda s: observe_actor(world, lambda x: [0.5, 0.0], s), np.random.default_rng(0)
+        )

@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 
 from robotom.controller import layer_sizes, n_params
-from robotom.rollout import distance, distance_reference, rollout, rollout_reference
+from robotom.rollout import (
+    bank_distance,
+    distance,
+    distance_reference,
+    onestep_residuals,
+    onestep_residuals_reference,
+    rollout,
+    rollout_reference,
+)
 from robotom.worlds import WORLDS, CarWorld, Scene, make_world
 
 # Stated tolerance. One step of kernel and reference agrees to 1e-12 (cm,
@@ -45,6 +53,34 @@ def test_kernel_matches_reference(name, hidden):
     assert agree.mean() >= 0.9, np.abs(fast - slow).max(axis=(2, 3))
     # The paths are not trivial: they move.
     assert np.abs(fast[..., -1, :2] - fast[..., 0, :2]).max() > 1.0
+
+
+@pytest.mark.parametrize("name", sorted(WORLDS))
+def test_onestep_kernel_matches_reference_and_is_zero_for_the_generating_network(name):
+    world = make_world(name)
+    rng = np.random.default_rng(3)
+    layers, params, scene = random_case(world, rng, p=8, k=6)
+    traj = rollout(world, params[:1], layers, scene)[0]
+    fast = onestep_residuals(world, params, layers, scene, traj)
+    slow = onestep_residuals_reference(world, params, layers, scene, traj)
+    assert fast.shape == (8, 6, world.steps, 3)
+    np.testing.assert_allclose(fast, slow, rtol=0, atol=STEP_TOL * 100)
+    # The network that made the trajectories predicts every next pose.
+    assert np.abs(fast[0]).max() < 1e-9
+    assert np.abs(fast[1:]).max() > 1.0
+    onestep = bank_distance(world, params, layers, scene, traj, "onestep")
+    np.testing.assert_allclose(onestep, np.abs(fast).sum(axis=(1, 2, 3)))
+    assert onestep[0] < 1e-6 < onestep[1:].min()
+
+
+def test_onestep_heading_residual_wraps_around():
+    world = make_world("car")
+    rng = np.random.default_rng(4)
+    layers, params, scene = random_case(world, rng, p=1, k=2)
+    traj = rollout(world, params, layers, scene)[0]
+    turned = traj.copy()
+    turned[..., 2] += 2 * np.pi  # the same headings, one turn on
+    np.testing.assert_allclose(onestep_residuals(world, params, layers, scene, turned), 0.0, atol=1e-9)
 
 
 @pytest.mark.parametrize("metric", ["delta", "position"])

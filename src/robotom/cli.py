@@ -104,8 +104,10 @@ def _observer_overrides(config, trajectories=None, generations=None, metric=None
     return dataclasses.replace(config, observer=obs)
 
 
-METRIC = click.option("--metric", type=click.Choice(["position", "delta", "blend"]), default=None, help="Trajectory distance: 'delta' is the paper's per-step dx, dy (Figure 3); 'position' compares positions; 'blend' adds both. [default: position]")
-STRATEGY = click.option("--strategy", type=click.Choice(["restarts", "islands", "paper"]), default=None, help="Observer search: 'paper' is the published single-population ES; 'islands' five populations; 'restarts' islands that restart when stalled. [default: restarts]")
+METRIC_NAMES = ("position", "delta", "blend", "onestep")
+STRATEGY_NAMES = ("lm", "restarts", "islands", "paper", "cmaes")
+METRIC = click.option("--metric", type=click.Choice(METRIC_NAMES), default=None, help="How models are compared with the actor's trajectories: 'delta' is the paper's per-step dx, dy of free-running models (Figure 3); 'position' compares positions at equal times; 'blend' adds both; 'onestep' puts the model at each observed pose and compares its next pose. [default: position]")
+STRATEGY = click.option("--strategy", type=click.Choice(STRATEGY_NAMES), default=None, help="Observer search: 'lm' Levenberg-Marquardt on one-step residuals from five starts; 'paper' the published single-population ES; 'islands' five ES populations; 'restarts' islands that restart when stalled; 'cmaes' five CMA-ES islands (pip install 'robotom[cma]'). [default: lm]")
 EXPLORATION = click.option("--exploration", type=click.Choice(["eea", "random"]), default=None, help="Next light: where the models disagree most (eea) or at random. [default: eea]")
 
 
@@ -209,8 +211,8 @@ def _choices(allowed: tuple[str, ...]):
 @main.command()
 @ENV
 @click.option("--seeds", type=click.IntRange(min=1, max=10000), default=20, show_default=True, help="Observer runs (seeds 0..N-1).")
-@click.option("--strategy", default=None, callback=_choices(("paper", "islands", "restarts")), help="Comma-separated strategies to compare. [default: the default strategy]")
-@click.option("--metric", default=None, callback=_choices(("position", "delta", "blend")), help="Comma-separated trajectory distances to compare.")
+@click.option("--strategy", default=None, callback=_choices(STRATEGY_NAMES), help="Comma-separated strategies to compare. [default: the default strategy]")
+@click.option("--metric", default=None, callback=_choices(METRIC_NAMES), help="Comma-separated trajectory distances to compare.")
 @click.option("--exploration", default=None, callback=_choices(("eea", "random")), help="Comma-separated: eea, random.")
 @click.option("--actor", "actor_spec", default=None, metavar="SPEC", help="A fixed actor (file or MODULE:NAME). [default: each seed's learned actor, as `run` makes it]")
 @click.option("--threshold", type=click.FloatRange(min=0, min_open=True), default=0.1, show_default=True, help="Success: best model's held-out error at most this fraction of the actor's path extent.")

@@ -6,6 +6,10 @@
 generations, observer population 20 for 30000 generations (the cars, PhysX
 in the paper) or 1000 (the e-puck, Enki in the paper), over 12 EEA cycles
 (Figure 9 shows the models converged at eleven trajectories).
+
+The generations are those of the ES strategies; the default ``"lm"``
+strategy (Levenberg-Marquardt) counts iterations per cycle instead, and
+gets five times as many at the paper's scale as at the quick one.
 """
 
 from __future__ import annotations
@@ -27,6 +31,9 @@ OBSERVER_GENERATIONS = {
     "quick": {"default": 3000},
     "paper": {"default": 30000, "epuck": 1000},
 }
+
+#: "lm" strategy: Levenberg-Marquardt iterations per EEA cycle, per scale
+LM_ITERATIONS = {"smoke": 3, "quick": 40, "paper": 200}
 
 
 @dataclass(frozen=True)
@@ -51,8 +58,10 @@ def scale_config(scale: str, env: str) -> RunConfig:
     if scale == "smoke":  # seconds: to try the plumbing, not to learn anything
         return RunConfig(
             actor=ActorConfig(attempts=1),
-            observer=ObserverConfig(generations=generations, trajectories=3, explore_generations=3),
+            observer=ObserverConfig(
+                generations=generations, lm_iterations=LM_ITERATIONS[scale], trajectories=3, explore_generations=3
+            ),
             exploit=ExploitConfig(n_traps=100, n_candidates=24),
             n_heldout=5,
         )
-    return RunConfig(observer=ObserverConfig(generations=generations))
+    return RunConfig(observer=ObserverConfig(generations=generations, lm_iterations=LM_ITERATIONS[scale]))

@@ -28,9 +28,22 @@ ES on the same bank (each phase evaluates all of them in one kernel call);
 the ensemble is the best model of each island, genuinely different models.
 ``"restarts"`` does the same and, after each estimation phase, starts an
 island afresh when its best is worse than ``restart_ratio`` times the best
-island's. Only members whose bank distance is within ``ensemble_tolerance``
-(a ratio) of the best one vote in exploration and prediction, so a stalled
-island neither steers the next light nor spoils the ensemble.
+island's. ``"cmaes"`` runs CMA-ES islands through pycma (an optional
+extra, :mod:`robotom.cmaes`). ``"lm"``, the default, leaves evolution for
+the prediction-error method of system identification: each island is one
+random start that Levenberg-Marquardt (:mod:`robotom.lm`) fits to the
+bank's *one-step* residuals, the model put at every observed pose and its
+next pose compared with the actor's (:func:`robotom.rollout.onestep_residuals`);
+islands far behind the best are restarted as in ``"restarts"``. Errors do
+not compound along a path there, so the landscape has none of the
+stand-still and circling traps that stall the free-run fits.
+
+Islands are ranked by their bank distance (``metric``, free-running by
+default, for every strategy). Only members whose bank distance is within
+``ensemble_tolerance`` (a ratio) of the best one, or whose mean error per
+step on the bank is below ``ensemble_floor`` (cm), vote in exploration and
+prediction, so a stalled island neither steers the next light nor spoils
+the ensemble, and models that all fit the bank to a millimetre all vote.
 
 The observer never reads the actor: it calls ``observe(scene)`` and gets
 poses back. All randomness comes from the generator passed in.
@@ -47,20 +60,25 @@ from typing import Any, Callable
 
 import numpy as np
 
+from . import cmaes
+from .cmaes import CMAConfig
 from .controller import Controller, layer_sizes, n_params
 from .errors import RobotomError
 from .es import ESConfig, ESState, SelfAdaptiveES, state_from_arrays, state_to_arrays
 from .io import atomic_write_bytes
+from .lm import LMConfig, lm_iterate
 from .placement import decode, placement_dim, random_placements
 from .prediction import ensemble_spread, prediction_error
-from .rollout import METRICS, distance, rollout
+from .rollout import ALL_METRICS, bank_distance, onestep_residuals, rollout
 from .worlds.base import Scene, World
 from .progress import Progress
 
 ObserveFn = Callable[[Scene], np.ndarray]
 
 EXPLORATIONS = ("eea", "random")
-STRATEGIES = ("paper", "islands", "restarts")
+STRATEGIES = ("paper", "islands", "restarts", "lm", "cmaes")
+#: strategies that start an island afresh when it falls far behind the best
+RESTARTING = ("restarts", "lm", "cmaes")
 
 
 #: the observer's ES for the strategies other than "paper": the Section 3.1
@@ -85,33 +103,50 @@ class ObserverConfig:
     exploration: str = "eea"  #: "eea" (disagreement) or "random" (passive baseline)
     explore_es: ESConfig = field(default_factory=lambda: ESConfig(population=20, init_sigma=0.1))
     explore_generations: int = 20
-    strategy: str = "restarts"  #: "paper", "islands" or "restarts" (see the module docstring)
+    strategy: str = "lm"  #: "lm", "paper", "islands", "restarts" or "cmaes" (module docstring)
     islands: int = 5  #: independent populations ("islands", "restarts")
     restart_ratio: float = 3.0  #: "restarts": restart an island this much worse than the best
     #: members within this ratio of the best model's bank distance form the
     #: ensemble; None: all n_models (the paper's plain ensemble of five)
     ensemble_tolerance: float | None = 2.0
+    #: cm: a model whose mean bank distance per step is below this always
+    #: joins the ensemble (ratios mean little when the best fits exactly)
+    ensemble_floor: float = 0.1
+    lm: LMConfig = LMConfig()  #: "lm": the Levenberg-Marquardt settings
+    lm_iterations: int = 40  #: "lm": iterations per estimation phase
+    cma: CMAConfig = CMAConfig()  #: "cmaes": the CMA-ES settings
 
     def n_islands(self) -> int:
         return 1 if self.strategy == "paper" else self.islands
 
+    def island_size(self) -> int:
+        """Models per island: one start for "lm", an ES population otherwise."""
+        if self.strategy == "lm":
+            return 1
+        return self.cma.popsize if self.strategy == "cmaes" else self.es.population
+
     def validate(self) -> None:
-        if self.metric not in METRICS:
-            raise RobotomError(f"unknown metric {self.metric!r} (known: {', '.join(METRICS)})")
+        if self.metric not in ALL_METRICS:
+            raise RobotomError(f"unknown metric {self.metric!r} (known: {', '.join(ALL_METRICS)})")
         if self.exploration not in EXPLORATIONS:
             raise RobotomError(f"unknown exploration {self.exploration!r} (known: eea, random)")
         if self.trajectories < 1:
             raise RobotomError("trajectories must be at least 1")
         if self.generations < self.trajectories:
             raise RobotomError("generations must be at least the number of trajectories")
-        if not 1 <= self.n_models <= self.es.population * self.n_islands():
+        if not 1 <= self.n_models <= self.island_size() * self.n_islands():
             raise RobotomError("n_models must be between 1 and the number of individuals")
         if self.strategy not in STRATEGIES:
             raise RobotomError(f"unknown strategy {self.strategy!r} (known: {', '.join(STRATEGIES)})")
         if self.islands < 1:
             raise RobotomError("islands must be at least 1")
+        if self.lm_iterations < 1:
+            raise RobotomError("lm_iterations must be at least 1")
 
     def generations_per_cycle(self) -> int:
+        """ES generations (for "lm": LM iterations) per estimation phase."""
+        if self.strategy == "lm":
+            return self.lm_iterations
         return self.generations // self.trajectories
 
 
@@ -137,11 +172,15 @@ class EEAResult:
         return self.models[self.members]
 
 
-def ensemble_members(fitness: np.ndarray, tolerance: float | None) -> np.ndarray:
-    """Indices of models (sorted best first) within ``tolerance`` x the best distance."""
+def ensemble_members(fitness: np.ndarray, tolerance: float | None, floor: float = 0.0) -> np.ndarray:
+    """Indices of models (sorted best first) within ``tolerance`` x the best distance.
+
+    Models with a distance at most ``floor`` are members too; ``tolerance``
+    None makes every model a member.
+    """
     if tolerance is None:
         return np.arange(fitness.size)
-    return np.flatnonzero(fitness <= tolerance * fitness[0] + 1e-12)
+    return np.flatnonzero((fitness <= tolerance * fitness[0] + 1e-12) | (fitness <= floor))
 
 
 class Observer:
@@ -159,9 +198,60 @@ class Observer:
     # -- estimation ---------------------------------------------------------
     def bank_fitness(self, scene: Scene, traj: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         def fitness(params: np.ndarray) -> np.ndarray:
-            return distance(rollout(self.world, params, self.layers, scene), traj, self.metric)
+            return bank_distance(self.world, params, self.layers, scene, traj, self.metric)
 
         return fitness
+
+    def init_island(self, rng: np.random.Generator) -> ESState:
+        """A fresh island: an ES population, or for "lm" one random start.
+
+        An "lm" island is stored as a population of one (its damping in
+        ``sigmas``), so ranking, restarts and checkpoints treat all
+        strategies alike.
+        """
+        if self.config.strategy == "cmaes":
+            es = cmaes.new_es(self.es.n_weights, self.config.cma, rng)
+            pop = self.config.cma.popsize
+            w = np.tile(np.asarray(es.mean, dtype=np.float64), (pop, 1))
+            return ESState(weights=w, sigmas=np.zeros((pop, 1)), fitness=np.full(pop, np.inf), opaque=cmaes.dumps(es))
+        if self.config.strategy != "lm":
+            return self.es.init(rng)
+        c = self.config.lm
+        w = rng.uniform(-c.init_range, c.init_range, size=(1, self.es.n_weights))
+        return ESState(weights=w, sigmas=np.full((1, 1), c.init_damping), fitness=np.full(1, np.inf))
+
+    def estimate_lm(
+        self, states: list[ESState], scene: Scene, traj: np.ndarray, trace: list[float] | None = None
+    ) -> list[ESState]:
+        """One "lm" phase: ``lm_iterations`` LM iterations of every island on the bank.
+
+        LM minimises the squared one-step residuals; islands are ranked by
+        the bank distance of ``metric`` (free-running, by default).
+        """
+        k = len(scene)
+        fit = self.bank_fitness(scene, traj)
+
+        def residuals(params: np.ndarray) -> np.ndarray:
+            return onestep_residuals(self.world, params, self.layers, scene, traj).reshape(params.shape[0], -1)
+
+        def record(params: np.ndarray, _cost: np.ndarray) -> None:
+            if trace is not None:
+                trace.append(float(np.nan_to_num(fit(params), nan=np.inf).min()) / k)
+
+        params, damping, _ = lm_iterate(
+            np.concatenate([s.weights for s in states]),
+            np.array([float(s.sigmas[0, 0]) for s in states]),
+            residuals,
+            self.config.lm_iterations,
+            self.config.lm,
+            record,
+        )
+        f = fit(params)
+        f = np.where(np.isnan(f), np.inf, f)
+        return [
+            ESState(weights=params[i : i + 1], sigmas=np.full((1, 1), damping[i]), fitness=f[i : i + 1], generation=s.generation + 1)
+            for i, s in enumerate(states)
+        ]
 
     def estimate(
         self,
@@ -176,6 +266,10 @@ class Observer:
 
         All islands' candidates go through the kernel in one batch.
         """
+        if self.config.strategy == "lm":
+            return self.estimate_lm(states, scene, traj, trace)
+        if self.config.strategy == "cmaes":
+            return self.estimate_cma(states, scene, traj, generations, rng, trace)
         fit = self.bank_fitness(scene, traj)
         n = len(states)
         scores = np.split(fit(np.concatenate([s.weights for s in states])), n)
@@ -188,6 +282,45 @@ class Observer:
             if trace is not None:
                 trace.append(min(float(s.fitness.min()) for s in states) / k)
         return states
+
+    def estimate_cma(
+        self,
+        states: list[ESState],
+        scene: Scene,
+        traj: np.ndarray,
+        generations: int,
+        rng: np.random.Generator,
+        trace: list[float] | None = None,
+    ) -> list[ESState]:
+        """One "cmaes" phase: every island's CMA-ES, all candidates in one kernel call.
+
+        An island keeps, as its ``weights``, the best ``popsize`` models it
+        has sampled (re-scored on the grown bank at the start of a phase).
+        """
+        fit = self.bank_fitness(scene, traj)
+        n, pop, k = len(states), self.config.cma.popsize, len(scene)
+        opt = [cmaes.loads(s.opaque) for s in states]
+        elite_w = [s.weights for s in states]
+        elite_f = [np.where(np.isnan(f), np.inf, f) for f in np.split(fit(np.concatenate(elite_w)), n)]
+        for _ in range(generations):
+            for i in range(n):
+                if cmaes.stopped(opt[i]):
+                    opt[i] = cmaes.new_es(self.es.n_weights, self.config.cma, rng)
+            xs = [cmaes.ask(o) for o in opt]
+            scores = np.split(fit(np.concatenate(xs)), n)
+            for i in range(n):
+                f = np.where(np.isnan(scores[i]), np.inf, scores[i])
+                cmaes.tell(opt[i], xs[i], f)
+                allw = np.concatenate([elite_w[i], xs[i]])
+                allf = np.concatenate([elite_f[i], f])
+                keep = np.argsort(allf, kind="stable")[:pop]
+                elite_w[i], elite_f[i] = allw[keep], allf[keep]
+            if trace is not None:
+                trace.append(min(float(f.min()) for f in elite_f) / k)
+        return [
+            ESState(elite_w[i], np.zeros((pop, 1)), elite_f[i], states[i].generation + generations, cmaes.dumps(opt[i]))
+            for i in range(n)
+        ]
 
     def top_models(self, states: list[ESState]) -> tuple[np.ndarray, np.ndarray]:
         """The best ``n_models`` models and their bank distances, best first.
@@ -208,17 +341,22 @@ class Observer:
 
     def restart(self, states: list[ESState], rng: np.random.Generator) -> tuple[list[ESState], int]:
         """Start afresh the islands much worse than the best ("restarts")."""
-        if self.config.strategy != "restarts":
+        if self.config.strategy not in RESTARTING:
             return states, 0
         best = min(float(s.fitness.min()) for s in states)
         out, n = [], 0
         for s in states:
             if float(s.fitness.min()) > self.config.restart_ratio * best:
-                out.append(self.es.init(rng))
+                out.append(self.init_island(rng))
                 n += 1
             else:
                 out.append(s)
         return out, n
+
+    def members(self, fitness: np.ndarray, n_scenes: int) -> np.ndarray:
+        """The ensemble among models ranked by ``fitness`` on a bank of ``n_scenes``."""
+        c = self.config
+        return ensemble_members(fitness, c.ensemble_tolerance, c.ensemble_floor * n_scenes * self.world.steps)
 
     # -- exploration --------------------------------------------------------
     def disagreement(self, models: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -263,12 +401,12 @@ class Observer:
         if st is None:
             u = random_placements(self.world, 1, rng)  # the first light: no models yet
             scene = decode(self.world, u)
-            st = EEAState(0, u, scene, observe(scene), [self.es.init(rng) for _ in range(c.n_islands())], [], [], [])
+            st = EEAState(0, u, scene, observe(scene), [self.init_island(rng) for _ in range(c.n_islands())], [], [], [])
         while st.cycle < c.trajectories:
             st.islands = self.estimate(st.islands, st.scene, st.traj, per_cycle, rng, st.trace)
             models, fitness = self.top_models(st.islands)
             st.cycle_best.append(models[0].copy())
-            voters = models[ensemble_members(fitness, c.ensemble_tolerance)]
+            voters = models[self.members(fitness, len(st.scene))]
             entry: dict[str, Any] = {
                 "trajectories": len(st.scene),
                 "generation": (st.cycle + 1) * per_cycle,
@@ -296,7 +434,7 @@ class Observer:
         return EEAResult(
             models=models.copy(),
             fitness=fitness.copy(),
-            members=ensemble_members(fitness, c.ensemble_tolerance),
+            members=self.members(fitness, len(st.scene)),
             layers=self.layers,
             placements=st.u,
             scene=st.scene,

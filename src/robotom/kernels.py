@@ -26,10 +26,12 @@ TWO_OVER_PI = 2.0 / math.pi
 
 
 @njit(cache=True, inline="always")
-def _sensor(x, y, h, sx, sy, radius, angle, reference):
-    """One directional sensor's reading of a point source (cardioid x 1/(1+d^2/r^2))."""
-    ux = math.cos(h + angle)
-    uy = math.sin(h + angle)
+def _sensor(x, y, ux, uy, sx, sy, radius, reference):
+    """One directional sensor's reading of a point source (cardioid x 1/(1+d^2/r^2)).
+
+    ``(ux, uy)`` is the sensor's unit axis; the sensor sits at ``radius``
+    along it from the body's centre ``(x, y)``.
+    """
     vx = sx - (x + radius * ux)
     vy = sy - (y + radius * uy)
     d2 = vx * vx + vy * vy
@@ -84,6 +86,8 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
     angle = sensor_p[1]
     lref = sensor_p[2]
     tref = sensor_p[3]
+    ca = math.cos(angle)
+    sa = math.sin(angle)
     for idx in prange(n_p * n_k):
         p = idx // n_k
         k = idx - p * n_k
@@ -101,24 +105,32 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
         out[p, k, 0, 1] = y
         out[p, k, 0, 2] = h
         for t in range(steps):
-            buf_a[0] = _sensor(x, y, h, lx, ly, radius, angle, lref)  # left light
-            buf_a[1] = _sensor(x, y, h, lx, ly, radius, -angle, lref)  # right light
+            # One cos and sin of the heading per step: the sensor axes are the
+            # heading rotated by +-angle, and the Euler step uses it as well.
+            ch = math.cos(h)
+            sh = math.sin(h)
+            lux = ch * ca - sh * sa  # left axis, heading + angle
+            luy = sh * ca + ch * sa
+            rux = ch * ca + sh * sa  # right axis, heading - angle
+            ruy = sh * ca - ch * sa
+            buf_a[0] = _sensor(x, y, lux, luy, lx, ly, radius, lref)  # left light
+            buf_a[1] = _sensor(x, y, rux, ruy, lx, ly, radius, lref)  # right light
             if n_trap > 0:
-                buf_a[2] = _sensor(x, y, h, tx, ty, radius, angle, tref)
-                buf_a[3] = _sensor(x, y, h, tx, ty, radius, -angle, tref)
+                buf_a[2] = _sensor(x, y, lux, luy, tx, ty, radius, tref)
+                buf_a[3] = _sensor(x, y, rux, ruy, tx, ty, radius, tref)
             o = _forward(w, layers, buf_a, buf_b)
             if body == 0:  # car, Section 4 heuristic (see robotom.worlds.car)
                 v = vmax * o[0]
                 steer = third * o[1]
-                x += v * dt * math.cos(h)
-                y += v * dt * math.sin(h)
+                x += v * dt * ch
+                y += v * dt * sh
                 h += abs(v) * steer * dt * dt
             else:  # e-puck, unicycle model
                 vl = vmax * o[0]
                 vr = vmax * o[1]
                 v = 0.5 * (vl + vr)
-                x += v * dt * math.cos(h)
-                y += v * dt * math.sin(h)
+                x += v * dt * ch
+                y += v * dt * sh
                 h += (vr - vl) / third * dt
             out[p, k, t + 1, 0] = x
             out[p, k, t + 1, 1] = y
@@ -150,3 +162,71 @@ def distance_kernel(model, actor, metric, out):
                     ey = model[p, k, t, 1] - actor[k, t, 1]
                     s += math.sqrt(ex * ex + ey * ey)
         out[p] = s
+
+
+@njit(cache=True, parallel=True)
+def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p, n_trap, heading_scale, out):
+    """One-step (teacher-forced) residuals of every controller on observed poses.
+
+    For controller p, scene k and step t the model is put at the actor's
+    observed pose ``poses[k, t]``, senses, acts and takes one step; ``out[p,
+    k, t]`` is the predicted minus the observed next pose: ``(dx, dy,
+    heading_scale * dheading)`` with the heading difference wrapped to
+    [-pi, pi). poses (K, T + 1, 3); out (P, K, T, 3), written in place.
+    """
+    n_p = params.shape[0]
+    n_k = poses.shape[0]
+    n_t = poses.shape[1] - 1
+    width = 0
+    for l in range(layers.shape[0]):
+        width = max(width, layers[l])
+    scratch = np.empty((n_p * n_k, 2, width))
+    dt = body_p[0]
+    vmax = body_p[1]
+    third = body_p[2]
+    radius = sensor_p[0]
+    angle = sensor_p[1]
+    lref = sensor_p[2]
+    tref = sensor_p[3]
+    ca = math.cos(angle)
+    sa = math.sin(angle)
+    two_pi = 2.0 * math.pi
+    for idx in prange(n_p * n_k):
+        p = idx // n_k
+        k = idx - p * n_k
+        w = params[p]
+        buf_a = scratch[idx, 0]
+        buf_b = scratch[idx, 1]
+        lx = lights[k, 0]
+        ly = lights[k, 1]
+        tx = traps[k, 0]
+        ty = traps[k, 1]
+        for t in range(n_t):
+            x = poses[k, t, 0]
+            y = poses[k, t, 1]
+            h = poses[k, t, 2]
+            ch = math.cos(h)
+            sh = math.sin(h)
+            lux = ch * ca - sh * sa
+            luy = sh * ca + ch * sa
+            rux = ch * ca + sh * sa
+            ruy = sh * ca - ch * sa
+            buf_a[0] = _sensor(x, y, lux, luy, lx, ly, radius, lref)
+            buf_a[1] = _sensor(x, y, rux, ruy, lx, ly, radius, lref)
+            if n_trap > 0:
+                buf_a[2] = _sensor(x, y, lux, luy, tx, ty, radius, tref)
+                buf_a[3] = _sensor(x, y, rux, ruy, tx, ty, radius, tref)
+            o = _forward(w, layers, buf_a, buf_b)
+            if body == 0:
+                v = vmax * o[0]
+                turn = abs(v) * third * o[1] * dt * dt
+            else:
+                vl = vmax * o[0]
+                vr = vmax * o[1]
+                v = 0.5 * (vl + vr)
+                turn = (vr - vl) / third * dt
+            out[p, k, t, 0] = x + v * dt * ch - poses[k, t + 1, 0]
+            out[p, k, t, 1] = y + v * dt * sh - poses[k, t + 1, 1]
+            dh = h + turn - poses[k, t + 1, 2]
+            dh -= two_pi * math.floor(dh / two_pi + 0.5)
+            out[p, k, t, 2] = heading_scale * dh

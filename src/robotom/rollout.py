@@ -19,6 +19,13 @@ from .controller import forward
 from .worlds.base import Scene, World
 
 METRICS = {"delta": 0, "position": 1, "blend": 2}
+#: trajectory distances of free-running models (``METRICS``) plus the
+#: one-step, teacher-forced distance of :func:`onestep_residuals`
+ALL_METRICS = (*METRICS, "onestep")
+
+#: cm per radian: how a heading error counts against a position error in the
+#: one-step residuals (a 0.1 rad error weighs as much as 1 cm)
+HEADING_SCALE = 10.0
 
 
 def rollout_reference(
@@ -66,6 +73,72 @@ def rollout(
         out,
     )
     return out
+
+
+def onestep_residuals_reference(
+    world: World, params: np.ndarray, layers: Sequence[int], scene: Scene, traj: np.ndarray,
+    heading_scale: float = HEADING_SCALE,
+) -> np.ndarray:
+    """One-step residuals ``(P, K, T, 3)``: each model put at each observed pose.
+
+    For every step t of every observed trajectory, the model senses from the
+    actor's pose at t, acts, and moves one step; the residual is its next
+    pose minus the actor's, ``(dx, dy, heading_scale * dheading)``, heading
+    wrapped to [-pi, pi). This is the prediction-error method of system
+    identification, one reading of the paper's "compare per-step dx, dy"
+    (Figure 3): errors do not compound along the path, so the landscape has
+    none of the stand-still and circling traps of free-run distances.
+    """
+    params = np.atleast_2d(np.asarray(params, dtype=np.float64))
+    poses = traj[:, :-1]
+    n_k, n_t = poses.shape[:2]
+    lights = np.broadcast_to(scene.lights[:, None], (n_k, n_t, 2))
+    traps = np.broadcast_to(scene.traps[:, None], (n_k, n_t, 2))
+    y = forward(params[:, None, None, :], layers, world.sense(poses, lights, traps)[None])
+    d = world.move(np.broadcast_to(poses, (params.shape[0], n_k, n_t, 3)), y) - traj[None, :, 1:]
+    d[..., 2] = heading_scale * (d[..., 2] - 2 * np.pi * np.floor(d[..., 2] / (2 * np.pi) + 0.5))
+    return d
+
+
+def onestep_residuals(
+    world: World, params: np.ndarray, layers: Sequence[int], scene: Scene, traj: np.ndarray,
+    heading_scale: float = HEADING_SCALE,
+) -> np.ndarray:
+    """Fast version of :func:`onestep_residuals_reference` (same arguments and result)."""
+    spec = world.kernel_spec()
+    if spec is None:
+        return onestep_residuals_reference(world, params, layers, scene, traj, heading_scale)
+    params = np.ascontiguousarray(np.atleast_2d(params), dtype=np.float64)
+    body, body_p, sensor_p, n_trap = spec
+    out = np.empty((params.shape[0], len(scene), traj.shape[1] - 1, 3))
+    kernels.onestep_kernel(
+        params,
+        np.asarray(layers, dtype=np.int64),
+        np.ascontiguousarray(traj, dtype=np.float64),
+        np.ascontiguousarray(scene.lights),
+        np.ascontiguousarray(scene.traps),
+        body,
+        body_p,
+        sensor_p,
+        n_trap,
+        float(heading_scale),
+        out,
+    )
+    return out
+
+
+def bank_distance(
+    world: World, params: np.ndarray, layers: Sequence[int], scene: Scene, traj: np.ndarray, metric: str
+) -> np.ndarray:
+    """Distance ``(P,)`` of models ``params`` to the observed ``traj`` on ``scene``.
+
+    ``metric`` is one of :data:`METRICS` (free-run rollouts compared with
+    :func:`distance`) or ``"onestep"`` (the sum of absolute one-step
+    residuals, :func:`onestep_residuals`).
+    """
+    if metric == "onestep":
+        return np.abs(onestep_residuals(world, params, layers, scene, traj)).sum(axis=(1, 2, 3))
+    return distance(rollout(world, params, layers, scene), traj, metric)
 
 
 def distance_reference(model: np.ndarray, actor: np.ndarray, metric: str) -> np.ndarray:

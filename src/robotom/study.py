@@ -39,6 +39,12 @@ from .progress import Progress
 
 
 
+#: cm: the ensemble counts as no worse than the single model in exploitation
+#: when its mean closest approach to the trap is at most this much larger
+#: (a millimetre, a fiftieth of the trap's radius)
+ENSEMBLE_RESOLUTION = 0.1
+
+
 @dataclass(frozen=True)
 class Variant:
     strategy: str
@@ -136,7 +142,12 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "path_extent": _median([r["path_extent"] for r in rs]),
                 "exploit_single_ratio_median": _median(single),
                 "exploit_ensemble_ratio_median": _median(ens),
-                "ensemble_not_worse": float(np.mean([e <= s + 1e-9 for e, s in zip(ens, single)])),
+                "ensemble_not_worse": float(
+                    np.mean([r["exploit_ensemble"] <= r["exploit_single"] + ENSEMBLE_RESOLUTION for r in rs])
+                ),
+                "ensemble_not_worse_strict": float(
+                    np.mean([r["exploit_ensemble"] <= r["exploit_single"] + 1e-9 for r in rs])
+                ),
                 "confidence_spearman_median": _median([r["confidence_spearman"] for r in rs]),
                 "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
             }
@@ -150,7 +161,7 @@ def markdown_table(summary: list[dict[str, Any]], env: str) -> str:
 
     head = (
         "| world | strategy/metric/exploration | runs | success | held-out best, median (worst) cm | "
-        "ensemble cm | straight line cm | ToM/SLE single | ToM/SLE ensemble | ens. <= single | "
+        "ensemble cm | straight line cm | ToM/SLE single | ToM/SLE ensemble | ens. <= single (+1 mm) | "
         "confidence rho | s/run |"
     )
     lines = [head, "|" + "---|" * 12]

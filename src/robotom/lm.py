@@ -1,0 +1,98 @@
+"""Batched Levenberg-Marquardt for nonlinear least squares.
+
+The ``"lm"`` observer strategy (:mod:`robotom.eea`) fits models to the bank
+by minimising the sum of squared one-step residuals
+(:func:`robotom.rollout.onestep_residuals`): the prediction-error method of
+system identification, where the ES strategies evolve free-running models.
+Several independent starts ("islands") are optimised side by side, and
+every residual evaluation of an iteration (the Jacobians of all islands by
+forward differences, then the trial steps of all of them) goes through one
+batched call, so the hot loop stays in the kernel.
+
+One iteration, for every island with parameters ``p``, residuals ``r`` and
+Jacobian ``J`` (Marquardt's scaling of the damping)::
+
+    step(lam) = -(J'J + lam * (diag(J'J) + eps))^-1 J'r
+
+tried for ``lam`` = ``damping * f`` for every ``f`` in ``trial_factors``;
+the trial with the lowest cost ``|r|^2`` is taken if it lowers the cost,
+and its ``lam`` becomes the island's damping; otherwise the island stays and
+its damping grows by ``reject_factor``. Deterministic: there is no
+randomness inside, only in the starting points the caller draws.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+#: maps parameters (P, N) to residual vectors (P, R); NaN residuals allowed
+ResidualFn = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class LMConfig:
+    init_range: float = 1.0  #: starting weights drawn from U[-init_range, init_range]
+    init_damping: float = 1e-3
+    trial_factors: tuple[float, ...] = (0.1, 1.0, 10.0, 100.0)
+    reject_factor: float = 1000.0
+    min_damping: float = 1e-12
+    max_damping: float = 1e12
+    fd_step: float = 1e-7  #: forward-difference step, relative to 1 + |p|
+    ridge: float = 1e-9  #: eps above: keeps J'J invertible where a weight does nothing
+
+
+def cost(residuals: np.ndarray) -> np.ndarray:
+    """Sum of squared residuals per row; NaN or inf counts as +inf."""
+    c = np.einsum("pr,pr->p", residuals, residuals)
+    return np.where(np.isfinite(c), c, np.inf)
+
+
+def lm_iterate(
+    params: np.ndarray,
+    damping: np.ndarray,
+    residual_fn: ResidualFn,
+    iterations: int,
+    config: LMConfig = LMConfig(),
+    callback: Callable[[np.ndarray, np.ndarray], None] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``iterations`` LM iterations on every row of ``params`` ``(I, N)``.
+
+    Returns the new parameters, dampings and costs. ``callback(params,
+    cost)`` runs after every iteration.
+    """
+    params = np.array(params, dtype=np.float64)
+    damping = np.array(damping, dtype=np.float64)
+    n_i, n = params.shape
+    factors = np.asarray(config.trial_factors)
+    eye = np.eye(n)
+    current = cost(residual_fn(params))
+    for _ in range(iterations):
+        h = config.fd_step * (1.0 + np.abs(params))  # (I, N)
+        probes = np.concatenate([params[:, None, :], params[:, None, :] + h[:, :, None] * eye], axis=1)
+        res = residual_fn(probes.reshape(n_i * (n + 1), n)).reshape(n_i, n + 1, -1)
+        r0 = res[:, 0]
+        jac = (res[:, 1:] - r0[:, None]) / h[:, :, None]  # (I, N, R)
+        ok = np.all(np.isfinite(jac), axis=(1, 2)) & np.all(np.isfinite(r0), axis=1)
+        jac = np.where(ok[:, None, None], jac, 0.0)
+        r0 = np.where(ok[:, None], r0, 0.0)
+        a = np.einsum("inr,imr->inm", jac, jac)
+        g = np.einsum("inr,ir->in", jac, r0)
+        diag = np.einsum("inn->in", a) + config.ridge
+        lam = damping[:, None] * factors[None, :]  # (I, F)
+        system = a[:, None] + lam[:, :, None, None] * (diag[:, None, :, None] * eye)
+        steps = -np.linalg.solve(system, np.broadcast_to(g[:, None, :, None], system.shape[:-1] + (1,)))[..., 0]
+        trials = params[:, None, :] + steps  # (I, F, N)
+        trial_cost = cost(residual_fn(trials.reshape(-1, n))).reshape(n_i, factors.size)
+        best = np.argmin(trial_cost, axis=1)
+        best_cost = trial_cost[np.arange(n_i), best]
+        accept = ok & (best_cost < current)
+        params = np.where(accept[:, None], trials[np.arange(n_i), best], params)
+        current = np.where(accept, best_cost, current)
+        damping = np.where(accept, lam[np.arange(n_i), best], damping * config.reject_factor)
+        damping = np.clip(damping, config.min_damping, config.max_damping)
+        if callback is not None:
+            callback(params, current)
+    return params, damping, current
