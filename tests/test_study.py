@@ -49,8 +49,25 @@ def test_study_command_reports_success_rates(tmp_path):
     members = {r["variant"]: r["ensemble_members"] for r in data["rows"]}
     assert members["paper/position/eea"] == 5
     assert (tmp_path / "study.md").read_text().startswith("| world |")
+    # Held-out error against the bank's size, per variant (EEA vs random and the like).
+    curves = {c["variant"]: c for c in data["by_trajectories"]}
+    assert curves["paper/position/eea"]["trajectories"] == [1, 2, 3]
+    assert "| islands/position/eea | " in r.stdout and "3 traj." in r.stdout
 
 
 def test_study_rejects_unknown_strategy():
     r = CliRunner().invoke(main, ["study", "--env", "car", "--strategy", "paper,magic"])
     assert r.exit_code == 2 and "choose from" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_summary_counts_the_ensemble_no_worse_within_a_millimetre():
+    from robotom.study import ENSEMBLE_RESOLUTION, summarise
+
+    base = {"variant": "lm/position/eea", "success": True, "heldout_best": 1.0, "heldout_ensemble": 1.0,
+            "heldout_straight_line": 5.0, "path_extent": 40.0, "exploit_straight_line": 10.0,
+            "confidence_spearman": 0.5, "seconds": 1.0, "exploit_single": 2.0}
+    rows = [dict(base, exploit_ensemble=e) for e in (1.5, 2.0, 2.0 + ENSEMBLE_RESOLUTION / 2, 2.5)]
+    s = summarise(rows)[0]
+    assert s["ensemble_not_worse"] == pytest.approx(0.75)
+    assert s["ensemble_not_worse_strict"] == pytest.approx(0.5)
+    assert s["success_rate"] == 1.0 and s["runs"] == 4

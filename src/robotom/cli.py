@@ -93,13 +93,15 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
     click.echo("\n".join(lines), err=True)
 
 
-def _observer_overrides(config, trajectories=None, generations=None, metric=None, exploration=None, strategy=None):
+def _observer_overrides(config, trajectories=None, generations=None, metric=None, exploration=None, strategy=None, iterations=None):
     from .eea import strategy_preset, with_overrides
 
     obs = config.observer
     if strategy is not None:
         obs = dataclasses.replace(obs, **strategy_preset(strategy))
-    obs = with_overrides(obs, trajectories=trajectories, generations=generations, metric=metric, exploration=exploration)
+    obs = with_overrides(
+        obs, trajectories=trajectories, generations=generations, metric=metric, exploration=exploration, lm_iterations=iterations
+    )
     obs.validate()
     return dataclasses.replace(config, observer=obs)
 
@@ -108,6 +110,7 @@ METRIC_NAMES = ("position", "delta", "blend", "onestep")
 STRATEGY_NAMES = ("lm", "restarts", "islands", "paper", "cmaes")
 METRIC = click.option("--metric", type=click.Choice(METRIC_NAMES), default=None, help="How models are compared with the actor's trajectories: 'delta' is the paper's per-step dx, dy of free-running models (Figure 3); 'position' compares positions at equal times; 'blend' adds both; 'onestep' puts the model at each observed pose and compares its next pose. [default: position]")
 STRATEGY = click.option("--strategy", type=click.Choice(STRATEGY_NAMES), default=None, help="Observer search: 'lm' Levenberg-Marquardt on one-step residuals from five starts; 'paper' the published single-population ES; 'islands' five ES populations; 'restarts' islands that restart when stalled; 'cmaes' five CMA-ES islands (pip install 'robotom[cma]'). [default: lm]")
+ITERATIONS = click.option("--iterations", type=click.IntRange(min=1), default=None, help="Strategy lm: Levenberg-Marquardt iterations per EEA cycle. [default: the scale's]")
 EXPLORATION = click.option("--exploration", type=click.Choice(["eea", "random"]), default=None, help="Next light: where the models disagree most (eea) or at random. [default: eea]")
 
 
@@ -143,14 +146,15 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @ENV
 @click.option("--actor", "actor_spec", required=True, metavar="SPEC", help="A controller file or a Python callable MODULE:NAME.")
 @click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end. [default: 12]")
-@click.option("--generations", type=click.IntRange(min=1), default=None, help="Estimation generations in all. [default: the scale's]")
+@click.option("--generations", type=click.IntRange(min=1), default=None, help="ES strategies: estimation generations in all. [default: the scale's]")
+@ITERATIONS
 @click.option("--scale", type=click.Choice(["smoke", "quick", "paper"]), default="quick", show_default=True)
 @SEED
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
 @STRATEGY
 @METRIC
 @EXPLORATION
-def observe(env: str, actor_spec: str, trajectories: int | None, generations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None) -> None:
+def observe(env: str, actor_spec: str, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None) -> None:
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
@@ -159,7 +163,7 @@ def observe(env: str, actor_spec: str, trajectories: int | None, generations: in
 
     world = _world(env)
     actor = load_actor(actor_spec, world)
-    config = _observer_overrides(scale_config(scale, env), trajectories, generations, metric, exploration, strategy)
+    config = _observer_overrides(scale_config(scale, env), trajectories, generations, metric, exploration, strategy, iterations)
     bar = TerminalProgress()
     t0 = time.monotonic()
     try:
@@ -217,10 +221,11 @@ def _choices(allowed: tuple[str, ...]):
 @click.option("--actor", "actor_spec", default=None, metavar="SPEC", help="A fixed actor (file or MODULE:NAME). [default: each seed's learned actor, as `run` makes it]")
 @click.option("--threshold", type=click.FloatRange(min=0, min_open=True), default=0.1, show_default=True, help="Success: best model's held-out error at most this fraction of the actor's path extent.")
 @click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end.")
-@click.option("--generations", type=click.IntRange(min=1), default=None, help="Estimation generations in all.")
+@click.option("--generations", type=click.IntRange(min=1), default=None, help="ES strategies: estimation generations in all.")
+@ITERATIONS
 @click.option("--scale", type=click.Choice(["smoke", "quick", "paper"]), default="quick", show_default=True)
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
-def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, threshold, trajectories, generations, scale, out) -> None:
+def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, threshold, trajectories, generations, iterations, scale, out) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
     from .actors import load_actor
@@ -230,7 +235,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, thres
 
     world = _world(env)
     actor = load_actor(actor_spec, world) if actor_spec else None
-    config = _observer_overrides(scale_config(scale, env), trajectories, generations)
+    config = _observer_overrides(scale_config(scale, env), trajectories, generations, iterations=iterations)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration])
     bar = TerminalProgress()
@@ -239,11 +244,14 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, thres
     finally:
         bar.close()
     summary = st.summarise(rows)
+    curves = st.by_trajectories(rows)
     table = st.markdown_table(summary, env + (f" ({actor_spec})" if actor_spec else ""))
+    table += "\n\nHeld-out error of the best model (cm), median (quartiles) over seeds, against trajectories in the bank:\n\n"
+    table += st.trajectories_table(curves)
     if out:
         from pathlib import Path
 
-        atomic_write_json(Path(out) / "study.json", {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(), "summary": summary, "rows": rows})
+        atomic_write_json(Path(out) / "study.json", {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(), "summary": summary, "by_trajectories": curves, "rows": rows})
         atomic_write_text(Path(out) / "study.md", table + "\n")
     click.echo(table)
 

@@ -409,7 +409,8 @@ class Observer:
             voters = models[self.members(fitness, len(st.scene))]
             entry: dict[str, Any] = {
                 "trajectories": len(st.scene),
-                "generation": (st.cycle + 1) * per_cycle,
+                # ES generations, or for "lm" LM iterations, done so far
+                ("iteration" if c.strategy == "lm" else "generation"): (st.cycle + 1) * per_cycle,
                 "best_distance": float(fitness[0]),
             }
             if heldout is not None:

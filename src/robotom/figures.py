@@ -419,7 +419,7 @@ def _normalised(trace: np.ndarray) -> np.ndarray:
 
 
 def fig8_observer_progress(runs: Mapping[str, list[RunData]]) -> Any:
-    """Figure 8: total error on a fixed set of lights against generation.
+    """Figure 8: total error on a fixed set of lights against generation (LM iteration for "lm").
 
     The paper's total error is the trajectory distance between actor and
     model summed over all possible light positions, so it is measured on one
@@ -431,17 +431,20 @@ def fig8_observer_progress(runs: Mapping[str, list[RunData]]) -> Any:
     fig, axes = _new_figure(1, 1, PANEL * 1.6, PANEL)
     ax = axes[0, 0]
     log_ok = True
+    units: set[str] = set()
     for i, (env, rs, _) in enumerate(worlds):
         n = min(len(r.history) for r in rs)
         if n == 0:
             continue
-        x = np.array([float(h.get("generation", c + 1)) for c, h in enumerate(rs[0].history[:n])])
+        unit = "iteration" if "iteration" in rs[0].history[0] else "generation"
+        units.add(unit)
+        x = np.array([float(h.get(unit, c + 1)) for c, h in enumerate(rs[0].history[:n])])
         ys = [_normalised(np.array([float(h["heldout_best"]) for h in r.history[:n]])) for r in rs]
         log_ok &= all(np.all(y[np.isfinite(y)] > 0) for y in ys)
         _band(ax, x, ys, PALETTE[i % len(PALETTE)], f"{env} (mean of {len(rs)} runs)", marker="o", ms=3)
     if log_ok:
         ax.set_yscale("log")
-    ax.set_xlabel("generation")
+    ax.set_xlabel(" / ".join(sorted(units, key=len)) or "generation")
     ax.set_ylabel("total error / its value after cycle 1")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)

@@ -174,3 +174,35 @@ def markdown_table(summary: list[dict[str, Any]], env: str) -> str:
             f"{f(s['confidence_spearman_median'])} | {s['seconds_mean']:.1f} |"
         )
     return "\n".join(lines)
+
+
+def by_trajectories(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per variant: median and quartiles of the best model's held-out error (cm)
+    after each EEA cycle, i.e. against the number of trajectories in the bank."""
+    out = []
+    for label in dict.fromkeys(r["variant"] for r in rows):
+        curves = np.array([r["heldout_by_trajectories"] for r in rows if r["variant"] == label], dtype=float)
+        out.append(
+            {
+                "variant": label,
+                "trajectories": list(range(1, curves.shape[1] + 1)),
+                "median": [float(x) for x in np.nanmedian(curves, axis=0)],
+                "q25": [float(x) for x in np.nanquantile(curves, 0.25, axis=0)],
+                "q75": [float(x) for x in np.nanquantile(curves, 0.75, axis=0)],
+            }
+        )
+    return out
+
+
+def trajectories_table(curves: list[dict[str, Any]]) -> str:
+    """Markdown: median (quartiles) held-out error against the bank's size."""
+    n = len(curves[0]["trajectories"])
+    cols = [k for k in (1, 2, 3, 4, 6, 8, 12, 16, 24) if k <= n] + ([n] if n not in (1, 2, 3, 4, 6, 8, 12, 16, 24) else [])
+    lines = [
+        "| strategy/metric/exploration | " + " | ".join(f"{k} traj." for k in cols) + " |",
+        "|---|" + "---|" * len(cols),
+    ]
+    for c in curves:
+        cells = [f"{c['median'][k - 1]:.2f} ({c['q25'][k - 1]:.2f}-{c['q75'][k - 1]:.2f})" for k in cols]
+        lines.append(f"| {c['variant']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
