@@ -644,6 +644,7 @@ def fig_eea_vs_random(runs: Mapping[str, list[RunData]]) -> Any:
     fig, axes = _new_figure(1, len(worlds), PANEL + 0.4, PANEL)
     for ax, (env, rs, _) in zip(axes[0], worlds):
         drawn = False
+        positive = True
         for label, hists, color in (
             ("EEA (most disagreement)", [r.history for r in rs], "tab:blue"),
             ("random light placement", [r.random_history for r in rs], "tab:orange"),
@@ -653,11 +654,16 @@ def fig_eea_vs_random(runs: Mapping[str, list[RunData]]) -> Any:
                 continue
             _band(ax, x, ys, color, f"{label}, {len(ys)} run{'s' if len(ys) > 1 else ''}", marker="o", ms=4)
             drawn = True
+            positive &= all(np.all(y[np.isfinite(y)] > 0) for y in ys)
         if not drawn:
             ax.text(0.5, 0.5, "no held-out errors in these runs", ha="center", va="center", transform=ax.transAxes)
         ax.set_xlabel("trajectories in the bank")
         ax.set_ylabel("held-out prediction error (cm)")
-        ax.set_ylim(bottom=0)
+        if drawn and positive:  # errors span decades once the models fit
+            ax.set_yscale("log")
+            ax.set_ylim(bottom=max(ax.get_ylim()[0], 1e-3))  # below 10 um is exact recovery
+        else:
+            ax.set_ylim(bottom=0)
         ax.grid(True, alpha=0.3)
         ax.set_title(env, fontsize=10)
         from matplotlib.ticker import MaxNLocator

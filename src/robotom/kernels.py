@@ -44,6 +44,25 @@ def _sensor(x, y, ux, uy, sx, sy, radius, reference):
 
 
 @njit(cache=True, inline="always")
+def _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf):
+    """All sensor readings at pose ``(x, y)``, heading ``(cos, sin) = (ch, sh)``, into ``buf``.
+
+    The sensor axes are the heading rotated by +-angle (``ca``, ``sa`` its
+    cosine and sine): one cos and sin of the heading per step serve both
+    sensors and the Euler step.
+    """
+    lux = ch * ca - sh * sa  # left axis, heading + angle
+    luy = sh * ca + ch * sa
+    rux = ch * ca + sh * sa  # right axis, heading - angle
+    ruy = sh * ca - ch * sa
+    buf[0] = _sensor(x, y, lux, luy, lx, ly, radius, lref)  # left light
+    buf[1] = _sensor(x, y, rux, ruy, lx, ly, radius, lref)  # right light
+    if n_trap > 0:
+        buf[2] = _sensor(x, y, lux, luy, tx, ty, radius, tref)
+        buf[3] = _sensor(x, y, rux, ruy, tx, ty, radius, tref)
+
+
+@njit(cache=True, inline="always")
 def _forward(params, layers, buf_a, buf_b):
     """Network on the inputs in ``buf_a``; returns the buffer holding the outputs."""
     off = 0
@@ -105,19 +124,9 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
         out[p, k, 0, 1] = y
         out[p, k, 0, 2] = h
         for t in range(steps):
-            # One cos and sin of the heading per step: the sensor axes are the
-            # heading rotated by +-angle, and the Euler step uses it as well.
             ch = math.cos(h)
             sh = math.sin(h)
-            lux = ch * ca - sh * sa  # left axis, heading + angle
-            luy = sh * ca + ch * sa
-            rux = ch * ca + sh * sa  # right axis, heading - angle
-            ruy = sh * ca - ch * sa
-            buf_a[0] = _sensor(x, y, lux, luy, lx, ly, radius, lref)  # left light
-            buf_a[1] = _sensor(x, y, rux, ruy, lx, ly, radius, lref)  # right light
-            if n_trap > 0:
-                buf_a[2] = _sensor(x, y, lux, luy, tx, ty, radius, tref)
-                buf_a[3] = _sensor(x, y, rux, ruy, tx, ty, radius, tref)
+            _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a)
             o = _forward(w, layers, buf_a, buf_b)
             if body == 0:  # car, Section 4 heuristic (see robotom.worlds.car)
                 v = vmax * o[0]
@@ -207,15 +216,7 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
             h = poses[k, t, 2]
             ch = math.cos(h)
             sh = math.sin(h)
-            lux = ch * ca - sh * sa
-            luy = sh * ca + ch * sa
-            rux = ch * ca + sh * sa
-            ruy = sh * ca - ch * sa
-            buf_a[0] = _sensor(x, y, lux, luy, lx, ly, radius, lref)
-            buf_a[1] = _sensor(x, y, rux, ruy, lx, ly, radius, lref)
-            if n_trap > 0:
-                buf_a[2] = _sensor(x, y, lux, luy, tx, ty, radius, tref)
-                buf_a[3] = _sensor(x, y, rux, ruy, tx, ty, radius, tref)
+            _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a)
             o = _forward(w, layers, buf_a, buf_b)
             if body == 0:
                 v = vmax * o[0]
