@@ -145,3 +145,23 @@ def test_run_quick_end_to_end(tmp_path):
     Controller.load(tmp_path / "actor.json")
     Controller.load(tmp_path / "models" / "best.json")
     assert "tom_single" in r.stderr and "ratio to straight line" in r.stderr
+    # The default observer identifies the actor, so its models lure it
+    # closer to the traps than the straight line (seeds 0-19 all do).
+    assert errors["tom_single"]["mean"] < 0.5 * errors["straight_line"]["mean"]
+    assert errors["tom_ensemble"]["mean"] < 0.5 * errors["straight_line"]["mean"]
+    assert report["heldout"]["tom_single"]["mean"] < 0.1 * report["heldout"]["path_extent"]
+
+
+def test_observe_takes_the_lm_iterations_and_the_strategy(tmp_path):
+    base = ["observe", "--env", "car", "--actor", "helper_actors:seeker", "--trajectories", 2]
+    r = invoke(*base, "--iterations", 3, "--out", tmp_path / "lm")
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "lm" / "report.json").read_text())
+    assert report["config"]["observer"]["strategy"] == "lm"
+    assert report["config"]["observer"]["lm_iterations"] == 3
+    assert [h["iteration"] for h in report["history"]] == [3, 6]
+    r = invoke(*base, "--strategy", "paper", "--generations", 20, "--out", tmp_path / "es")
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "es" / "report.json").read_text())
+    assert [h["generation"] for h in report["history"]] == [10, 20]
+    assert_clean_error(invoke(*base, "--iterations", 0, "--out", tmp_path / "x"), "--iterations")
