@@ -11,6 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from robotom import reproduce as rp
+from robotom.errors import RobotomError
 from robotom.cli import main
 
 FILES = ["runs/car/run_01/report.json", "runs/epuck/run_00/data.npz", "table3.json", "table3.csv", "active_vs_passive.json"]
@@ -69,6 +70,15 @@ def test_finished_runs_are_skipped_and_missing_ones_redone(smoke, tmp_path):
     rp.reproduce(tmp_path, ["car"], runs=2, scale="smoke", figures=False)
     assert done.stat().st_mtime_ns == stamp
     assert (tmp_path / "runs/car/run_01/report.json").read_bytes() == (out / "runs/car/run_01/report.json").read_bytes()
+
+
+def test_finished_runs_of_another_configuration_are_refused_not_mixed_in(smoke):
+    out, _ = smoke
+    before = (out / "table3.json").read_bytes()
+    for kw in ({"strategy": "paper"}, {"metric": "delta"}, {"seed": 1}):
+        with pytest.raises(RobotomError, match="another scale, strategy, metric or seed"):
+            rp.reproduce(out, ["car"], runs=1, scale="smoke", figures=False, **kw)
+    assert (out / "table3.json").read_bytes() == before  # nothing rewritten
 
 
 def test_a_run_killed_part_way_resumes_to_the_same_result(tmp_path):

@@ -39,7 +39,7 @@ import numpy as np
 from .config import scale_config
 from .eea import strategy_preset
 from .errors import RobotomError
-from .io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from .io import atomic_write_bytes, atomic_write_json, atomic_write_text, to_json
 from .progress import Progress
 
 STRATEGY_KEYS = ("straight_line", "tom_single", "tom_ensemble")
@@ -83,6 +83,29 @@ def _config(task: Task):
     obs = with_overrides(obs, metric=task.metric)
     obs.validate()
     return dataclasses.replace(config, observer=obs)
+
+
+def check_finished(task: Task) -> None:
+    """Refuse a finished run in ``DIR`` that another configuration or seed made.
+
+    Resuming skips finished runs, so a run left by ``reproduce`` with
+    another ``--scale``, ``--strategy``, ``--metric`` or ``--seed`` would be
+    mixed into this table unnoticed.
+    """
+    report_path = task.run_dir / "report.json"
+    if not report_path.exists():
+        return
+    try:
+        report = json.loads(report_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise RobotomError(f"{report_path} is unreadable ({exc}); delete it to redo that run") from None
+    want = json.loads(to_json(_config(task).to_dict()))
+    seed = {"entropy": task.root_seed, "spawn_key": list(task.seed().spawn_key)}
+    if report.get("config") != want or report.get("seed") != seed:
+        raise RobotomError(
+            f"{task.run_dir} was made with another scale, strategy, metric or seed; "
+            "use another --out, or delete it to redo that run"
+        )
 
 
 def run_task(task: Task) -> dict[str, Any]:
@@ -349,6 +372,8 @@ def reproduce(
     out = Path(out)
     tasks = [Task(str(out), env, r, seed, scale, strategy, metric) for env in envs for r in range(runs)]
     _config(tasks[0])  # a bad strategy or metric fails before any work
+    for t in tasks:  # and so does a DIR that holds another configuration's runs
+        check_finished(t)
     if executor == "ray":
         results = execute_ray(tasks, workers, address, progress)
     elif executor == "local":
