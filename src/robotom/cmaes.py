@@ -2,18 +2,20 @@
 
 An optional extra (``pip install 'robotom[cma]'``): pycma is imported only
 when the strategy is used, with a clear message when it is missing. Each
-island is one ``cma.CMAEvolutionStrategy`` (Hansen's CMA-ES) started at a
-random point of the paper's initial box with step size ``sigma0``; an
-island whose CMA-ES reports a stop condition starts afresh. pycma draws its
-samples through the ``randn`` option, here a generator spawned from the
-observer's own, so runs are reproducible and a checkpointed run resumes
-exactly: the island's whole optimiser (generator included) is kept,
-serialised, in :attr:`robotom.es.ESState.opaque`.
+island runs one ``cma.CMAEvolutionStrategy`` (Hansen's CMA-ES) per EEA
+estimation phase, started at the island's best model with the step size
+the island's last phase ended with (the first at a random point of the
+paper's initial box, with ``sigma0``): the bank, and so the landscape,
+changes between phases, and the covariance is learnt anew on it. An island
+whose CMA-ES reports a stop condition starts afresh at a random point.
+pycma draws its samples through the ``randn`` option, here a generator
+spawned from the observer's own, so runs are reproducible; an island's
+state between phases is plain arrays (its best models and step size), so
+checkpoints need no pickle.
 """
 
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,29 +49,23 @@ def _cma() -> Any:
     return cma
 
 
-def new_es(n: int, config: CMAConfig, rng: np.random.Generator) -> Any:
-    """A fresh CMA-ES at a random start, sampling from a child of ``rng``."""
+def new_es(x0: np.ndarray, sigma: float, popsize: int, rng: np.random.Generator) -> Any:
+    """A CMA-ES at ``x0`` with step size ``sigma``, sampling from a child of ``rng``."""
     cma = _cma()
-    x0 = rng.uniform(-config.init_range, config.init_range, n)
     child = np.random.default_rng(rng.integers(2**63))
     opts = {
-        "popsize": config.popsize,
+        "popsize": popsize,
         "randn": GeneratorRandn(child),
         "seed": np.nan,
         "verbose": -9,
         "verb_log": 0,
         "verb_disp": 0,
     }
-    return cma.CMAEvolutionStrategy(x0, config.sigma0, opts)
+    return cma.CMAEvolutionStrategy(np.asarray(x0, dtype=np.float64), float(sigma), opts)
 
 
-def dumps(es: Any) -> bytes:
-    return pickle.dumps(es)
-
-
-def loads(data: bytes) -> Any:
-    _cma()
-    return pickle.loads(data)
+def random_start(n: int, config: CMAConfig, rng: np.random.Generator) -> np.ndarray:
+    return rng.uniform(-config.init_range, config.init_range, n)
 
 
 def stopped(es: Any) -> bool:

@@ -209,11 +209,10 @@ class Observer:
         ``sigmas``), so ranking, restarts and checkpoints treat all
         strategies alike.
         """
-        if self.config.strategy == "cmaes":
-            es = cmaes.new_es(self.es.n_weights, self.config.cma, rng)
-            pop = self.config.cma.popsize
-            w = np.tile(np.asarray(es.mean, dtype=np.float64), (pop, 1))
-            return ESState(weights=w, sigmas=np.zeros((pop, 1)), fitness=np.full(pop, np.inf), opaque=cmaes.dumps(es))
+        if self.config.strategy == "cmaes":  # a start and a step size; sigmas holds the latter
+            c = self.config.cma
+            w = np.tile(cmaes.random_start(self.es.n_weights, c, rng), (c.popsize, 1))
+            return ESState(weights=w, sigmas=np.full((c.popsize, 1), c.sigma0), fitness=np.full(c.popsize, np.inf))
         if self.config.strategy != "lm":
             return self.es.init(rng)
         c = self.config.lm
@@ -295,17 +294,19 @@ class Observer:
         """One "cmaes" phase: every island's CMA-ES, all candidates in one kernel call.
 
         An island keeps, as its ``weights``, the best ``popsize`` models it
-        has sampled (re-scored on the grown bank at the start of a phase).
+        has sampled (re-scored on the grown bank at the start of a phase);
+        the phase's CMA-ES starts at the best of them (see :mod:`robotom.cmaes`).
         """
         fit = self.bank_fitness(scene, traj)
-        n, pop, k = len(states), self.config.cma.popsize, len(scene)
-        opt = [cmaes.loads(s.opaque) for s in states]
+        c, n, k = self.config.cma, len(states), len(scene)
+        pop = c.popsize
         elite_w = [s.weights for s in states]
         elite_f = [np.where(np.isnan(f), np.inf, f) for f in np.split(fit(np.concatenate(elite_w)), n)]
+        opt = [cmaes.new_es(w[int(np.argmin(f))], float(s.sigmas[0, 0]), pop, rng) for w, f, s in zip(elite_w, elite_f, states)]
         for _ in range(generations):
             for i in range(n):
                 if cmaes.stopped(opt[i]):
-                    opt[i] = cmaes.new_es(self.es.n_weights, self.config.cma, rng)
+                    opt[i] = cmaes.new_es(cmaes.random_start(self.es.n_weights, c, rng), c.sigma0, pop, rng)
             xs = [cmaes.ask(o) for o in opt]
             scores = np.split(fit(np.concatenate(xs)), n)
             for i in range(n):
@@ -318,7 +319,7 @@ class Observer:
             if trace is not None:
                 trace.append(min(float(f.min()) for f in elite_f) / k)
         return [
-            ESState(elite_w[i], np.zeros((pop, 1)), elite_f[i], states[i].generation + generations, cmaes.dumps(opt[i]))
+            ESState(elite_w[i], np.full((pop, 1), float(opt[i].sigma)), elite_f[i], states[i].generation + generations)
             for i in range(n)
         ]
 

@@ -50,8 +50,6 @@ class ESState:
     sigmas: np.ndarray  #: (P, N_w)
     fitness: np.ndarray  #: (P,)
     generation: int = 0
-    #: an outside optimiser's own state (the "cmaes" strategy), serialised
-    opaque: bytes = b""
 
     @property
     def best(self) -> np.ndarray:
@@ -132,7 +130,6 @@ def state_to_arrays(state: ESState, prefix: str = "") -> dict[str, np.ndarray]:
         prefix + "sigmas": state.sigmas,
         prefix + "fitness": state.fitness,
         prefix + "generation": np.asarray(state.generation),
-        prefix + "opaque": np.frombuffer(state.opaque, dtype=np.uint8),
     }
 
 
@@ -142,5 +139,4 @@ def state_from_arrays(arrays: dict[str, np.ndarray], prefix: str = "") -> ESStat
         sigmas=np.asarray(arrays[prefix + "sigmas"], dtype=np.float64),
         fitness=np.asarray(arrays[prefix + "fitness"], dtype=np.float64),
         generation=int(arrays[prefix + "generation"]),
-        opaque=np.asarray(arrays[prefix + "opaque"], dtype=np.uint8).tobytes() if prefix + "opaque" in arrays else b"",
     )
