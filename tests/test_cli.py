@@ -165,3 +165,12 @@ def test_observe_takes_the_lm_iterations_and_the_strategy(tmp_path):
     report = json.loads((tmp_path / "es" / "report.json").read_text())
     assert [h["generation"] for h in report["history"]] == [10, 20]
     assert_clean_error(invoke(*base, "--iterations", 0, "--out", tmp_path / "x"), "--iterations")
+
+
+def test_the_command_line_offers_every_strategy_and_metric():
+    from robotom import cli
+    from robotom.eea import STRATEGIES
+    from robotom.rollout import ALL_METRICS
+
+    assert set(cli.STRATEGY_NAMES) == set(STRATEGIES)
+    assert set(cli.METRIC_NAMES) == set(ALL_METRICS)

@@ -203,11 +203,13 @@ class Observer:
         return fitness
 
     def init_island(self, rng: np.random.Generator) -> ESState:
-        """A fresh island: an ES population, or for "lm" one random start.
+        """A fresh island: an ES population, for "lm" one random start, for
+        "cmaes" a random start and the initial step size.
 
-        An "lm" island is stored as a population of one (its damping in
-        ``sigmas``), so ranking, restarts and checkpoints treat all
-        strategies alike.
+        Every island is an :class:`ESState`, so ranking, restarts and
+        checkpoints treat all strategies alike: an "lm" island is a
+        population of one with its damping in ``sigmas``, a "cmaes" island
+        holds its best models and its step size there.
         """
         if self.config.strategy == "cmaes":  # a start and a step size; sigmas holds the latter
             c = self.config.cma
@@ -233,9 +235,12 @@ class Observer:
         def residuals(params: np.ndarray) -> np.ndarray:
             return onestep_residuals(self.world, params, self.layers, scene, traj).reshape(params.shape[0], -1)
 
+        last: list[np.ndarray] = []  # the bank distances after the latest iteration
+
         def record(params: np.ndarray, _cost: np.ndarray) -> None:
             if trace is not None:
-                trace.append(float(np.nan_to_num(fit(params), nan=np.inf).min()) / k)
+                last[:] = [fit(params)]
+                trace.append(float(np.nan_to_num(last[0], nan=np.inf).min()) / k)
 
         params, damping, _ = lm_iterate(
             np.concatenate([s.weights for s in states]),
@@ -245,7 +250,7 @@ class Observer:
             self.config.lm,
             record,
         )
-        f = fit(params)
+        f = last[0] if last else fit(params)
         f = np.where(np.isnan(f), np.inf, f)
         return [
             ESState(weights=params[i : i + 1], sigmas=np.full((1, 1), damping[i]), fitness=f[i : i + 1], generation=s.generation + 1)
