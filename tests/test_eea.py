@@ -139,6 +139,8 @@ def test_lm_strategy_identifies_a_learned_actor_where_the_paper_es_stalls():
 
 def test_cmaes_strategy_without_pycma_says_how_to_install_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "cma", None)  # import cma now raises ImportError
+    with pytest.raises(RobotomError, match=r"pip install 'robotom\[cma\]'"):
+        ObserverConfig(strategy="cmaes").validate()  # before any work
     world = make_world("car")
     with pytest.raises(RobotomError, match=r"pip install 'robotom\[cma\]'"):
         Observer(world, ObserverConfig(strategy="cmaes", trajectories=2)).run(

@@ -41,7 +41,8 @@ class GeneratorRandn:
         return self.rng.standard_normal(shape)
 
 
-def _cma() -> Any:
+def require() -> Any:
+    """The ``cma`` module, or a one-line error saying how to install it."""
     try:
         import cma
     except ImportError:
@@ -51,7 +52,7 @@ def _cma() -> Any:
 
 def new_es(x0: np.ndarray, sigma: float, popsize: int, rng: np.random.Generator) -> Any:
     """A CMA-ES at ``x0`` with step size ``sigma``, sampling from a child of ``rng``."""
-    cma = _cma()
+    cma = require()
     child = np.random.default_rng(rng.integers(2**63))
     opts = {
         "popsize": popsize,

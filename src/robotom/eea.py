@@ -142,6 +142,8 @@ class ObserverConfig:
             raise RobotomError("islands must be at least 1")
         if self.lm_iterations < 1:
             raise RobotomError("lm_iterations must be at least 1")
+        if self.strategy == "cmaes":
+            cmaes.require()  # fail before any work when pycma is missing
 
     def generations_per_cycle(self) -> int:
         """ES generations (for "lm": LM iterations) per estimation phase."""
