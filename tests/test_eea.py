@@ -119,7 +119,7 @@ def test_checkpoint_from_another_configuration_is_refused(tmp_path):
         Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), checkpoint=ckpt)
 
 
-def test_lm_strategy_identifies_a_learned_actor_where_the_paper_es_stalls():
+def test_lm_strategy_identifies_a_learned_trap_sensing_actor():
     # The default observer on a budget of seconds: its best model predicts
     # the actor's paths on lights it never saw to within 2 % of their extent.
     world = make_world("car-trap")

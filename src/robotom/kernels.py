@@ -85,6 +85,19 @@ def _forward(params, layers, buf_a, buf_b):
     return cur
 
 
+@njit(cache=True, inline="always")
+def _unpack(layers, n_pairs, body_p, sensor_p):
+    """What both kernels read before the loop: scratch buffers, body and sensor parameters."""
+    width = 0
+    for l in range(layers.shape[0]):
+        width = max(width, layers[l])
+    scratch = np.empty((n_pairs, 2, width))
+    angle = sensor_p[1]
+    # dt, max speed, third (car: max steering, rad; e-puck: axle, cm),
+    # sensor radius, light and trap references, cos and sin of the sensor angle
+    return scratch, body_p[0], body_p[1], body_p[2], sensor_p[0], sensor_p[2], sensor_p[3], math.cos(angle), math.sin(angle)
+
+
 @njit(cache=True, parallel=True)
 def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out):
     """Fill ``out[p, k, t] = (x, y, heading)`` for every controller, scene and step.
@@ -94,19 +107,7 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
     """
     n_p = params.shape[0]
     n_k = lights.shape[0]
-    width = 0
-    for l in range(layers.shape[0]):
-        width = max(width, layers[l])
-    scratch = np.empty((n_p * n_k, 2, width))
-    dt = body_p[0]
-    vmax = body_p[1]
-    third = body_p[2]  # car: max steering (rad); e-puck: axle (cm)
-    radius = sensor_p[0]
-    angle = sensor_p[1]
-    lref = sensor_p[2]
-    tref = sensor_p[3]
-    ca = math.cos(angle)
-    sa = math.sin(angle)
+    scratch, dt, vmax, third, radius, lref, tref, ca, sa = _unpack(layers, n_p * n_k, body_p, sensor_p)
     for idx in prange(n_p * n_k):
         p = idx // n_k
         k = idx - p * n_k
@@ -186,19 +187,7 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
     n_p = params.shape[0]
     n_k = poses.shape[0]
     n_t = poses.shape[1] - 1
-    width = 0
-    for l in range(layers.shape[0]):
-        width = max(width, layers[l])
-    scratch = np.empty((n_p * n_k, 2, width))
-    dt = body_p[0]
-    vmax = body_p[1]
-    third = body_p[2]
-    radius = sensor_p[0]
-    angle = sensor_p[1]
-    lref = sensor_p[2]
-    tref = sensor_p[3]
-    ca = math.cos(angle)
-    sa = math.sin(angle)
+    scratch, dt, vmax, third, radius, lref, tref, ca, sa = _unpack(layers, n_p * n_k, body_p, sensor_p)
     two_pi = 2.0 * math.pi
     for idx in prange(n_p * n_k):
         p = idx // n_k
