@@ -166,8 +166,9 @@ def _init_worker() -> None:
 def _expected_cost(task: Task) -> float:
     from .worlds import make_world
 
-    config = _config(task)
-    return make_world(task.env).steps * config.observer.generations * config.observer.n_islands()
+    obs = _config(task).observer
+    # steps x estimation rounds (ES generations or LM iterations) x islands
+    return make_world(task.env).steps * obs.generations_per_cycle() * obs.trajectories * obs.n_islands()
 
 
 def execute_local(tasks: Sequence[Task], workers: int, progress: Progress | None) -> list[dict[str, Any]]:
