@@ -1,11 +1,13 @@
-"""The Numba kernel agrees with the NumPy reference for every world."""
+"""The Numba kernels agree with the NumPy reference for every world."""
 
 import dataclasses
 
 import numpy as np
 import pytest
 
-from robotom.controller import layer_sizes, n_params
+from robotom import kernels
+from robotom.controller import forward, layer_sizes, n_params
+from robotom.errors import RobotomError
 from robotom.rollout import (
     bank_distance,
     distance,
@@ -15,16 +17,30 @@ from robotom.rollout import (
     rollout,
     rollout_reference,
 )
-from robotom.worlds import WORLDS, CarWorld, Scene, make_world
+from robotom.worlds import WORLDS, CarWorld, EpuckWorld, Scene, make_world
 
-# Stated tolerance. One step of kernel and reference agrees to 1e-12 (cm,
-# rad): the same physics, only the order of floating-point operations
-# differs. Over a whole trajectory the pairs agree to 1e-9, except where a
-# random controller sits at a marginal equilibrium (a car stopped exactly
-# where its speed output crosses zero), which amplifies a 1e-17 difference;
-# at most 10 % of random pairs may do so.
+# Stated tolerances.
+#
+# STEP_TOL (cm, rad): one step of kernel and reference from the same pose.
+# The physics is the same, only the order of floating-point operations
+# differs (measured: at most 1.5e-14). Checked for every pair and every step
+# of the kernel's own paths, by putting the reference at the kernel's pose
+# (test_kernel_steps_match_reference): no error compounds along the path.
+#
+# TOL (cm, rad): whole free-running paths. A free run also amplifies the
+# 1e-15 per-step differences wherever neighbouring paths part; the clearest
+# case is a car that stops where its speed output crosses zero, so that the
+# sign of a rounding error decides whether and which way it moves on. We
+# measured 40 seeds x 3 layouts x 100 random pairs per world: e-puck paths
+# never differed by more than 3e-12; car and car-trap pairs left TOL in
+# 0.5 % and 1.4 % of pairs (at most 7 of 100 for one seed, at most 1 of 100
+# for the seed used here), never before step 27 of 60, and by up to 15 cm at
+# the end (a stopped car driving off). So every pair must agree to TOL over
+# the first third of its path, and at most MAX_DIVERGING of the pairs may
+# leave TOL later; their every step is held to STEP_TOL by the per-step check.
 STEP_TOL = 1e-12
 TOL = 1e-9
+MAX_DIVERGING = 0.05
 
 
 def random_case(world, rng, hidden=(4,), p=6, k=5):
@@ -35,6 +51,40 @@ def random_case(world, rng, hidden=(4,), p=6, k=5):
     traps = rng.uniform(5, 40, k)[:, None] * np.c_[np.cos(ang + 0.4), np.sin(ang + 0.4)]
     starts = np.c_[rng.uniform(-5, 5, (k, 2)), rng.uniform(-np.pi, np.pi, k)]
     return layers, params, Scene.make(lights, traps, starts)
+
+
+def reference_steps(world, params, layers, scene, traj):
+    """The reference's next pose from every pose of ``traj[p]`` under controller ``p``.
+
+    ``traj`` is ``(P, K, T + 1, 3)``; returns ``(P, K, T, 3)``, headings not wrapped.
+    """
+    poses = traj[:, :, :-1]
+    lead = poses.shape[:-1]
+    lights = np.broadcast_to(scene.lights[None, :, None], lead + (2,))
+    traps = np.broadcast_to(scene.traps[None, :, None], lead + (2,))
+    outputs = forward(params[:, None, None, :], layers, world.sense(poses, lights, traps))
+    return world.move(poses, outputs)
+
+
+def assert_steps_match_reference(world, params, layers, scene, traj):
+    """Every step of the paths ``traj`` is a step of the reference physics, to STEP_TOL."""
+    np.testing.assert_array_equal(traj[:, :, 0], np.broadcast_to(scene.starts, traj[:, :, 0].shape))
+    err = np.abs(reference_steps(world, params, layers, scene, traj) - traj[:, :, 1:])
+    assert err.max() < STEP_TOL, (err.max(), np.unravel_index(err.argmax(), err.shape))
+
+
+@pytest.mark.parametrize("name", sorted(WORLDS))
+@pytest.mark.parametrize("hidden", [(), (4,), (3, 5)])
+def test_kernel_steps_match_reference(name, hidden):
+    # Strict: every pair, every step, the reference put at the kernel's pose.
+    world = make_world(name)
+    rng = np.random.default_rng(1)
+    layers, params, scene = random_case(world, rng, hidden, p=10, k=10)
+    fast = rollout(world, params, layers, scene)
+    assert_steps_match_reference(world, params, layers, scene, fast)
+    # The paths are not trivial: they move and turn.
+    assert np.abs(fast[..., -1, :2] - fast[..., 0, :2]).max() > 1.0
+    assert np.abs(np.diff(fast[..., 2], axis=-1)).max() > 0.1
 
 
 @pytest.mark.parametrize("name", sorted(WORLDS))
@@ -49,10 +99,13 @@ def test_kernel_matches_reference(name, hidden):
     fast = rollout(world, params, layers, scene)
     slow = rollout_reference(world, params, layers, scene)
     assert fast.shape == (10, 10, world.steps + 1, 3)
-    agree = np.abs(fast - slow).max(axis=(2, 3)) < TOL
-    assert agree.mean() >= 0.9, np.abs(fast - slow).max(axis=(2, 3))
-    # The paths are not trivial: they move.
-    assert np.abs(fast[..., -1, :2] - fast[..., 0, :2]).max() > 1.0
+    err = np.abs(fast - slow).max(axis=3)  # (P, K, T + 1)
+    # Free runs: every pair agrees over the first third of its path ...
+    early = world.steps // 3
+    assert err[..., : early + 1].max() < TOL, err[..., : early + 1].max()
+    # ... and few sensitive pairs (see MAX_DIVERGING) leave TOL later.
+    diverging = err.max(axis=2) >= TOL
+    assert diverging.mean() <= MAX_DIVERGING, err.max(axis=2)
 
 
 @pytest.mark.parametrize("name", sorted(WORLDS))
@@ -64,13 +117,28 @@ def test_onestep_kernel_matches_reference_and_is_zero_for_the_generating_network
     fast = onestep_residuals(world, params, layers, scene, traj)
     slow = onestep_residuals_reference(world, params, layers, scene, traj)
     assert fast.shape == (8, 6, world.steps, 3)
-    np.testing.assert_allclose(fast, slow, rtol=0, atol=STEP_TOL * 100)
+    # one step from the same pose; the heading residual is scaled by HEADING_SCALE = 10
+    np.testing.assert_allclose(fast, slow, rtol=0, atol=STEP_TOL * 10)
     # The network that made the trajectories predicts every next pose.
     assert np.abs(fast[0]).max() < 1e-9
     assert np.abs(fast[1:]).max() > 1.0
     onestep = bank_distance(world, params, layers, scene, traj, "onestep")
     np.testing.assert_allclose(onestep, np.abs(fast).sum(axis=(1, 2, 3)))
     assert onestep[0] < 1e-6 < onestep[1:].min()
+
+
+@pytest.mark.parametrize("name", sorted(WORLDS))
+@pytest.mark.parametrize("hidden", [(), (4,), (3, 5)])
+def test_rollout_and_onestep_kernels_share_the_step(name, hidden):
+    # Both kernels take the body's step through the same code: each network,
+    # put at the poses of its own rollout, predicts every next pose exactly.
+    world = make_world(name)
+    rng = np.random.default_rng(5)
+    layers, params, scene = random_case(world, rng, hidden, p=8, k=6)
+    traj = rollout(world, params, layers, scene)
+    for p in range(len(params)):
+        res = onestep_residuals(world, params[p], layers, scene, traj[p])
+        assert np.count_nonzero(res) == 0, (p, np.abs(res).max())
 
 
 def test_onestep_heading_residual_wraps_around():
@@ -110,9 +178,62 @@ class SlowCar(CarWorld):
 
 def test_world_without_kernel_uses_reference_path():
     world = SlowCar()
+    car = make_world("car")
     assert world.kernel_spec() is None
     rng = np.random.default_rng(3)
-    layers, params, scene = random_case(make_world("car"), rng)
+    layers, params, scene = random_case(car, rng)
     slow = rollout(world, params, layers, scene)
-    fast = rollout(make_world("car"), params, layers, scene)
-    assert (np.abs(fast - slow).max(axis=(2, 3)) < TOL).mean() >= 0.9
+    # It is the reference, bit for bit, and so steps as the kernel does.
+    np.testing.assert_array_equal(slow, rollout_reference(car, params, layers, scene))
+    assert_steps_match_reference(car, params, layers, scene, rollout(car, params, layers, scene))
+    traj = slow[0]
+    np.testing.assert_array_equal(
+        onestep_residuals(world, params, layers, scene, traj),
+        onestep_residuals_reference(car, params, layers, scene, traj),
+    )
+
+
+def test_worlds_take_their_body_codes_from_the_kernels():
+    assert CarWorld.kernel_body == kernels.CAR_BODY
+    assert EpuckWorld.kernel_body == kernels.EPUCK_BODY
+    assert set(kernels.BODIES) == {kernels.CAR_BODY, kernels.EPUCK_BODY}
+    for name in WORLDS:
+        assert make_world(name).kernel_spec()[0] in kernels.BODIES
+
+
+@dataclasses.dataclass(frozen=True)
+class OddBody(CarWorld):
+    """A world that asks the kernels for a body they do not have."""
+
+    name = "odd-body"
+    kernel_body = 7
+
+
+def test_unknown_body_code_is_a_clear_error():
+    world = OddBody()
+    rng = np.random.default_rng(3)
+    layers, params, scene = random_case(world, rng, p=2, k=2)
+    traj = rollout(make_world("car"), params[:1], layers, scene)[0]
+    for run in (
+        lambda: rollout(world, params, layers, scene),
+        lambda: onestep_residuals(world, params, layers, scene, traj),
+    ):
+        with pytest.raises(RobotomError, match=r"world 'odd-body' .* code 7\b.*known: 0 \(car\), 1 \(e-puck\)") as info:
+            run()
+        assert "\n" not in str(info.value)
+
+
+def test_kernels_give_nan_for_an_unknown_body_code():
+    # Never silently another body's physics.
+    world = make_world("car")
+    rng = np.random.default_rng(3)
+    layers, params, scene = random_case(world, rng, p=2, k=2)
+    _, body_p, sensor_p, n_trap = world.kernel_spec()
+    lay = np.asarray(layers, dtype=np.int64)
+    out = np.zeros((2, 2, 4, 3))
+    kernels.rollout_kernel(params, lay, scene.lights, scene.traps, scene.starts, 7, body_p, sensor_p, n_trap, 3, out)
+    assert np.isnan(out[:, :, 1:]).all()
+    traj = rollout(world, params[:1], layers, scene, steps=3)[0]
+    res = np.zeros((2, 2, 3, 3))
+    kernels.onestep_kernel(params, lay, traj, scene.lights, scene.traps, 7, body_p, sensor_p, n_trap, 10.0, res)
+    assert np.isnan(res).all()

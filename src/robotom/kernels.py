@@ -1,17 +1,25 @@
-"""The hot loop: one Numba kernel for P controllers x K scenes x T steps.
+"""The hot loops: Numba kernels for P controllers x K scenes x T steps.
 
 :func:`rollout_kernel` simulates every pair (controller p, scene k) for T
-steps in parallel over the P*K pairs (``prange``). It repeats, inline, the
-reference physics of :mod:`robotom.worlds` (sensor model of
-:class:`~robotom.worlds.base.SensorConfig`, the car's Section 4 heading
-heuristic, the e-puck's unicycle model) and the network of
-:mod:`robotom.controller`. Scratch buffers are allocated once per call,
-never inside the step loop. ``tests/test_kernels.py`` checks it against the
+steps in parallel over the P*K pairs (``prange``); :func:`onestep_kernel`
+puts every controller at every observed pose for one step (teacher-forced
+residuals). Both repeat, inline, the reference physics of
+:mod:`robotom.worlds`: the sensor model of
+:class:`~robotom.worlds.base.SensorConfig` (:func:`_sense`), the network of
+:mod:`robotom.controller` (:func:`_forward`) and the body's step
+(:func:`_body_step`, written once for both kernels, so that a controller's
+one-step prediction from a pose of its own rollout is that rollout's next
+pose bit for bit). Scratch buffers are allocated once per call, never inside
+the step loop. ``tests/test_kernels.py`` checks the kernels against the
 NumPy reference for every registered world.
 
-Bodies are numbered (``CAR_BODY`` = 0, ``EPUCK_BODY`` = 1); body parameters
-come in a flat array: car ``[dt, max_speed, max_steering]``, e-puck
-``[dt, max_wheel_speed, axle]``. Sensor parameters are
+Bodies are named by integer codes, :data:`CAR_BODY` = 0 and
+:data:`EPUCK_BODY` = 1 (:data:`BODIES` maps every known code to its name;
+the worlds take their ``kernel_body`` from here). An unknown code makes the
+kernels write NaN; :mod:`robotom.rollout` refuses such a world before the
+kernel runs. Body parameters come in a flat array: car
+``[dt, max_speed, max_steering]``, e-puck ``[dt, max_wheel_speed, axle]``
+(s, cm/s, rad or cm). Sensor parameters are
 ``[body_radius, angle, light_reference, trap_reference]``.
 """
 
@@ -23,6 +31,13 @@ import numpy as np
 from numba import njit, prange
 
 TWO_OVER_PI = 2.0 / math.pi
+
+#: body code of the paper's three-wheeled car (:mod:`robotom.worlds.car`)
+CAR_BODY = 0
+#: body code of the differential-drive e-puck (:mod:`robotom.worlds.epuck`)
+EPUCK_BODY = 1
+#: every body code the kernels know, and its name
+BODIES = {CAR_BODY: "car", EPUCK_BODY: "e-puck"}
 
 
 @njit(cache=True, inline="always")
@@ -86,6 +101,33 @@ def _forward(params, layers, buf_a, buf_b):
 
 
 @njit(cache=True, inline="always")
+def _body_step(body, dt, vmax, third, o0, o1):
+    """One step of the body under network outputs ``(o0, o1)`` in [-1, 1].
+
+    Returns ``(v, turn)``: the forward speed in cm/s, along the old heading,
+    and the change of heading in this step (rad). The caller moves the pose
+    by ``v dt (cos h, sin h)`` and adds ``turn`` to ``h``, as
+    :func:`robotom.worlds.base.advance` does. ``third`` is the body's third
+    parameter (car: max steering, rad; e-puck: axle, cm). An unknown
+    ``body`` gives NaN.
+    """
+    if body == CAR_BODY:
+        # Section 4 heuristic, d_alpha = 100 |speed[m/s]| steer dt^2
+        # = |v[cm/s]| steer dt^2 (robotom.worlds.car). The order of the
+        # products is the one the committed results were computed with.
+        v = vmax * o0
+        steer = third * o1
+        return v, abs(v) * steer * dt * dt
+    if body == EPUCK_BODY:
+        # unicycle model (robotom.worlds.epuck): v = (v_l + v_r) / 2,
+        # omega = (v_r - v_l) / axle, turn = omega dt
+        vl = vmax * o0
+        vr = vmax * o1
+        return 0.5 * (vl + vr), (vr - vl) / third * dt
+    return math.nan, math.nan
+
+
+@njit(cache=True, inline="always")
 def _unpack(layers, n_pairs, body_p, sensor_p):
     """What both kernels read before the loop: scratch buffers, body and sensor parameters."""
     width = 0
@@ -103,7 +145,8 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
     """Fill ``out[p, k, t] = (x, y, heading)`` for every controller, scene and step.
 
     params (P, N_w) float64; layers (L,) int64; lights, traps (K, 2);
-    starts (K, 3); out (P, K, steps + 1, 3), written in place.
+    starts (K, 3); body a code of :data:`BODIES`; out (P, K, steps + 1, 3),
+    written in place.
     """
     n_p = params.shape[0]
     n_k = lights.shape[0]
@@ -129,19 +172,10 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
             sh = math.sin(h)
             _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a)
             o = _forward(w, layers, buf_a, buf_b)
-            if body == 0:  # car, Section 4 heuristic (see robotom.worlds.car)
-                v = vmax * o[0]
-                steer = third * o[1]
-                x += v * dt * ch
-                y += v * dt * sh
-                h += abs(v) * steer * dt * dt
-            else:  # e-puck, unicycle model
-                vl = vmax * o[0]
-                vr = vmax * o[1]
-                v = 0.5 * (vl + vr)
-                x += v * dt * ch
-                y += v * dt * sh
-                h += (vr - vl) / third * dt
+            v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
+            x += v * dt * ch
+            y += v * dt * sh
+            h += turn
             out[p, k, t + 1, 0] = x
             out[p, k, t + 1, 1] = y
             out[p, k, t + 1, 2] = h
@@ -182,7 +216,9 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
     observed pose ``poses[k, t]``, senses, acts and takes one step; ``out[p,
     k, t]`` is the predicted minus the observed next pose: ``(dx, dy,
     heading_scale * dheading)`` with the heading difference wrapped to
-    [-pi, pi). poses (K, T + 1, 3); out (P, K, T, 3), written in place.
+    [-pi, pi). poses (K, T + 1, 3); body a code of :data:`BODIES`; out
+    (P, K, T, 3), written in place. The step is :func:`_body_step`, as in
+    :func:`rollout_kernel`.
     """
     n_p = params.shape[0]
     n_k = poses.shape[0]
@@ -207,14 +243,7 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
             sh = math.sin(h)
             _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a)
             o = _forward(w, layers, buf_a, buf_b)
-            if body == 0:
-                v = vmax * o[0]
-                turn = abs(v) * third * o[1] * dt * dt
-            else:
-                vl = vmax * o[0]
-                vr = vmax * o[1]
-                v = 0.5 * (vl + vr)
-                turn = (vr - vl) / third * dt
+            v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
             out[p, k, t, 0] = x + v * dt * ch - poses[k, t + 1, 0]
             out[p, k, t, 1] = y + v * dt * sh - poses[k, t + 1, 1]
             dh = h + turn - poses[k, t + 1, 2]

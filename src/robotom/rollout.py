@@ -16,6 +16,7 @@ import numpy as np
 
 from . import kernels
 from .controller import forward
+from .errors import RobotomError
 from .worlds.base import Scene, World
 
 METRICS = {"delta": 0, "position": 1, "blend": 2}
@@ -26,6 +27,18 @@ ALL_METRICS = (*METRICS, "onestep")
 #: cm per radian: how a heading error counts against a position error in the
 #: one-step residuals (a 0.1 rad error weighs as much as 1 cm)
 HEADING_SCALE = 10.0
+
+
+def _kernel_spec(world: World) -> tuple[int, np.ndarray, np.ndarray, int] | None:
+    """``world.kernel_spec()``, refused unless the kernels know its body code."""
+    spec = world.kernel_spec()
+    if spec is not None and spec[0] not in kernels.BODIES:
+        known = ", ".join(f"{code} ({name})" for code, name in kernels.BODIES.items())
+        raise RobotomError(
+            f"world {world.name!r} asks for kernel body code {spec[0]!r}, which the kernels "
+            f"do not know (known: {known}); set kernel_body = None to use the NumPy reference"
+        )
+    return spec
 
 
 def rollout_reference(
@@ -52,7 +65,7 @@ def rollout(
     world: World, params: np.ndarray, layers: Sequence[int], scene: Scene, steps: int | None = None
 ) -> np.ndarray:
     """Poses ``(P, K, T + 1, 3)`` of networks ``params`` (``(P, N_w)``) on ``scene``."""
-    spec = world.kernel_spec()
+    spec = _kernel_spec(world)
     if spec is None:
         return rollout_reference(world, params, layers, scene, steps)
     steps = world.steps if steps is None else int(steps)
@@ -105,7 +118,7 @@ def onestep_residuals(
     heading_scale: float = HEADING_SCALE,
 ) -> np.ndarray:
     """Fast version of :func:`onestep_residuals_reference` (same arguments and result)."""
-    spec = world.kernel_spec()
+    spec = _kernel_spec(world)
     if spec is None:
         return onestep_residuals_reference(world, params, layers, scene, traj, heading_scale)
     params = np.ascontiguousarray(np.atleast_2d(params), dtype=np.float64)

@@ -45,9 +45,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..kernels import CAR_BODY
 from .base import SensorConfig, World, advance
-
-CAR_BODY = 0  # body code in robotom.kernels
 
 
 @dataclass(frozen=True)

@@ -15,9 +15,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..kernels import EPUCK_BODY
 from .base import SensorConfig, World, advance
-
-EPUCK_BODY = 1  # body code in robotom.kernels
 
 
 @dataclass(frozen=True)
