@@ -1,5 +1,29 @@
+"""Shared fixtures: learned actors are learned once per session."""
+
 import sys
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 # The helper actors in tests/helper_actors.py are importable as MODULE:NAME.
 sys.path.insert(0, str(Path(__file__).parent))
+
+
+@pytest.fixture(scope="session")
+def learned_actor():
+    """``learned_actor(env, seed=0)``: the actor ``learn_actor`` makes from ``default_rng(seed)``.
+
+    Returns ``(controller, record)``; each (world, seed) is learned once per session.
+    """
+    from robotom.actor_learning import learn_actor
+    from robotom.worlds import make_world
+
+    cache = {}
+
+    def get(env, seed=0):
+        if (env, seed) not in cache:
+            cache[env, seed] = learn_actor(make_world(env), np.random.default_rng(seed))
+        return cache[env, seed]
+
+    return get

@@ -1,29 +1,30 @@
 """Exploration chooses informative lights; EEA returns what it promises."""
 
-import dataclasses
 import sys
 
 import numpy as np
 import pytest
 
-from robotom.actor_learning import learn_actor
 from robotom.actors import observe_actor
-from robotom.eea import Observer, ObserverConfig, strategy_preset
+from robotom.checkpoint import Checkpoint
+from robotom.eea import HeldoutHook, Hook, Observer, ProgressHook
 from robotom.errors import RobotomError
+from robotom.observer_config import ObserverConfig
+from robotom.strategies import Bank
 from robotom.placement import decode, placement_dim, random_placements
 from robotom.worlds import make_world
 
 
 @pytest.mark.parametrize("name", ["car", "car-trap"])
-def test_exploration_finds_more_disagreement_than_random_lights(name):
+def test_exploration_finds_more_disagreement_than_random_lights(name, learned_actor):
     world = make_world(name)
     obs = Observer(world, ObserverConfig(strategy="restarts"))
     rng = np.random.default_rng(0)
     # Five different, partly trained models (one ES population).
-    actor, _ = learn_actor(world, np.random.default_rng(1))
+    actor, _ = learned_actor(name, 1)
     scene = decode(world, random_placements(world, 2, rng))
     traj = observe_actor(world, actor, scene)
-    states = obs.estimate([obs.es.init(rng)], scene, traj, 30, rng)
+    states = obs.estimate([obs.init_island(rng)], Bank(scene, traj), rng, budget=30)
     models, _ = obs.top_models(states)
     u, dis = obs.explore(models, rng)
     assert u.shape == (placement_dim(world),)
@@ -36,7 +37,7 @@ def test_exploration_finds_more_disagreement_than_random_lights(name):
 def test_random_exploration_is_the_passive_baseline():
     world = make_world("car")
     obs = Observer(world, ObserverConfig(exploration="random"))
-    models = obs.es.init(np.random.default_rng(0)).weights[:5] * 20
+    models = np.random.default_rng(0).uniform(-4, 4, (5, 22))
     u1, _ = obs.explore(models, np.random.default_rng(7))
     u2 = random_placements(world, 1, np.random.default_rng(7))[0]
     np.testing.assert_array_equal(u1, u2)
@@ -53,77 +54,89 @@ def test_placements_decode_inside_the_allowed_ranges():
     assert rt.min() >= 0.5 * world.trap_distance - 1e-9 and rt.max() <= 1.5 * world.trap_distance + 1e-9
 
 
-@pytest.mark.parametrize("strategy", ["lm", "paper", "islands", "restarts", "cmaes"])
-def test_eea_is_deterministic_and_returns_five_models(strategy):
-    world = make_world("epuck")
-    actor, _ = learn_actor(world, np.random.default_rng(0))
-    observe = lambda scene: observe_actor(world, actor, scene)
-    cfg = dataclasses.replace(ObserverConfig(generations=60, trajectories=3, lm_iterations=5), **strategy_preset(strategy))
-    a = Observer(world, cfg).run(observe, np.random.default_rng(9))
-    b = Observer(world, cfg).run(observe, np.random.default_rng(9))
-    np.testing.assert_array_equal(a.models, b.models)
-    assert a.models.shape[0] == 5 and np.all(np.diff(a.fitness) >= 0)
-    assert len(a.history) == 3 and [h["trajectories"] for h in a.history] == [1, 2, 3]
-
-
 @pytest.mark.parametrize(
     "kw, msg",
-    [({"metric": "l2"}, "unknown metric"), ({"exploration": "x"}, "unknown exploration"), ({"n_models": 101}, "n_models"), ({"strategy": "x"}, "unknown strategy")],
+    [
+        ({"metric": "l2"}, "unknown metric"),
+        ({"exploration": "x"}, "unknown exploration"),
+        ({"n_models": 101}, "n_models"),
+        ({"n_models": 6}, "n_models"),  # lm: five islands of one model
+        ({"strategy": "x"}, "unknown strategy"),
+        ({"trajectories": 0}, "trajectories"),
+        ({"islands": 0}, "islands"),
+        ({"hidden": (0,)}, "hidden"),
+    ],
 )
-def test_bad_observer_config(kw, msg):
+def test_bad_observer_config_fails_when_built(kw, msg):
     with pytest.raises(RobotomError, match=msg):
-        Observer(make_world("car"), ObserverConfig(**kw))
+        ObserverConfig(**kw)
 
 
 class Killed(Exception):
     pass
 
 
-@pytest.mark.parametrize("strategy", ["lm", "restarts", "cmaes"])
-def test_checkpointed_eea_killed_part_way_resumes_to_the_same_result(tmp_path, strategy):
-    world = make_world("car")
-    actor, _ = learn_actor(world, np.random.default_rng(0))
-    observe = lambda scene: observe_actor(world, actor, scene)
-    cfg = ObserverConfig(generations=60, trajectories=4, lm_iterations=5, strategy=strategy)
-    whole = Observer(world, cfg).run(observe, np.random.default_rng(3))
-
-    def kill_after_two(phase, done, total):
-        if done == 2:
+class KillAfter(Hook):
+    def after_cycle(self, observer, state):
+        if state.cycle == 2:
             raise Killed
 
+
+def test_checkpointed_run_leaves_the_callers_generator_alone(tmp_path, learned_actor):
+    world = make_world("car")
+    actor, _ = learned_actor("car")
+    observe = lambda scene: observe_actor(world, actor, scene)
+    cfg = ObserverConfig(trajectories=4, lm_iterations=5)
+    whole = Observer(world, cfg).run(observe, np.random.default_rng(3))
     ckpt = tmp_path / "eea.npz"
-    with pytest.raises(Killed):
-        Observer(world, cfg).run(observe, np.random.default_rng(3), kill_after_two, checkpoint=ckpt)
-    assert ckpt.exists()
     seen = []
-    # The generator passed on resume is overwritten by the saved one.
-    resumed = Observer(world, cfg).run(observe, np.random.default_rng(12345), lambda p, d, t: seen.append(d), checkpoint=ckpt)
+    with pytest.raises(Killed):
+        Observer(world, cfg).run(observe, np.random.default_rng(3), [Checkpoint(ckpt), KillAfter()])
+    rng = np.random.default_rng(12345)
+    before = rng.bit_generator.state
+    resumed = Observer(world, cfg).run(observe, rng, [Checkpoint(ckpt), ProgressHook(lambda p, d, t: seen.append(d))])
     assert seen == [3, 4]  # only the missing cycles ran
+    assert rng.bit_generator.state == before  # the resumed loop drew from the checkpoint's generator
     np.testing.assert_array_equal(resumed.models, whole.models)
-    np.testing.assert_array_equal(resumed.trajectories, whole.trajectories)
-    np.testing.assert_array_equal(resumed.trace, whole.trace)
-    assert resumed.history == whole.history
     assert resumed.cycle_best.shape == (4, 22)
 
 
-def test_checkpoint_from_another_configuration_is_refused(tmp_path):
+def test_checkpoint_from_another_configuration_is_refused(tmp_path, learned_actor):
     world = make_world("epuck")
-    actor, _ = learn_actor(world, np.random.default_rng(0))
+    actor, _ = learned_actor("epuck")
     observe = lambda scene: observe_actor(world, actor, scene)
     ckpt = tmp_path / "eea.npz"
-    Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), checkpoint=ckpt)
+    Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
     with pytest.raises(RobotomError, match="another world or configuration"):
-        Observer(world, ObserverConfig(generations=40, trajectories=2)).run(observe, np.random.default_rng(0), checkpoint=ckpt)
+        Observer(world, ObserverConfig(generations=40, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
     ckpt.write_bytes(b"garbage")
     with pytest.raises(RobotomError, match="unreadable"):
-        Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), checkpoint=ckpt)
+        Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
 
 
-def test_lm_strategy_identifies_a_learned_trap_sensing_actor():
+def test_heldout_hook_records_the_best_models_error_per_cycle(learned_actor):
+    world = make_world("epuck")
+    actor, _ = learned_actor("epuck")
+    observe = lambda scene: observe_actor(world, actor, scene)
+    held = decode(world, random_placements(world, 5, np.random.default_rng(1)))
+    actual = observe(held)
+    cfg = ObserverConfig(trajectories=3, lm_iterations=10)
+    res = Observer(world, cfg).run(observe, np.random.default_rng(2), [HeldoutHook(held, actual)])
+    from robotom.prediction import prediction_error
+    from robotom.rollout import rollout
+
+    errs = [h["heldout_best"] for h in res.history]
+    pred = rollout(world, res.cycle_best, res.layers, held)
+    assert errs == pytest.approx([prediction_error(p, actual).mean() for p in pred], rel=1e-12)
+    # Without the hook the loop knows nothing of held-out lights.
+    assert "heldout_best" not in Observer(world, cfg).run(observe, np.random.default_rng(2)).history[0]
+
+
+def test_lm_strategy_identifies_a_learned_trap_sensing_actor(learned_actor):
     # The default observer on a budget of seconds: its best model predicts
     # the actor's paths on lights it never saw to within 2 % of their extent.
     world = make_world("car-trap")
-    actor, _ = learn_actor(world, np.random.default_rng(0))
+    actor, _ = learned_actor("car-trap")
     observe = lambda scene: observe_actor(world, actor, scene)
     held = decode(world, random_placements(world, 10, np.random.default_rng(1)))
     actual = observe(held)
@@ -140,9 +153,9 @@ def test_lm_strategy_identifies_a_learned_trap_sensing_actor():
 def test_cmaes_strategy_without_pycma_says_how_to_install_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "cma", None)  # import cma now raises ImportError
     with pytest.raises(RobotomError, match=r"pip install 'robotom\[cma\]'"):
-        ObserverConfig(strategy="cmaes").validate()  # before any work
-    world = make_world("car")
-    with pytest.raises(RobotomError, match=r"pip install 'robotom\[cma\]'"):
-        Observer(world, ObserverConfig(strategy="cmaes", trajectories=2)).run(
-            lambda s: observe_actor(world, lambda x: [0.5, 0.0], s), np.random.default_rng(0)
-        )
+        ObserverConfig(strategy="cmaes")  # when the configuration is built, before any work
+    from robotom.cli import main
+    from click.testing import CliRunner
+
+    r = CliRunner().invoke(main, ["observe", "--env", "car", "--actor", "helper_actors:seeker", "--strategy", "cmaes", "--out", "x"])
+    assert r.exit_code == 2 and "pip install 'robotom[cma]'" in r.output and "Traceback" not in r.output

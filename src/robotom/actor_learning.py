@@ -28,6 +28,7 @@ from typing import Callable
 import numpy as np
 
 from .controller import Controller, layer_sizes, n_params
+from .errors import RobotomError
 from .es import ESConfig, SelfAdaptiveES
 from .rollout import rollout
 from .worlds.base import Scene, World
@@ -46,6 +47,12 @@ class ActorConfig:
     attempts: int = 40  #: fresh 50-generation runs until the reach check passes
     check_directions: int = 36  #: light directions of the reach check
     reach_radius: float = 5.0  #: cm, "reached the light"
+
+    def __post_init__(self) -> None:
+        if self.generations < 1 or self.attempts < 1 or self.n_lights < 1 or self.check_directions < 1:
+            raise RobotomError("actor: generations, attempts, n_lights and check_directions must be at least 1")
+        if any(h < 1 for h in self.hidden) or not self.reach_radius > 0:
+            raise RobotomError("actor: hidden layers need at least one neuron each, reach_radius must be positive")
 
 
 def training_scene(world: World, n_lights: int) -> Scene:

@@ -8,12 +8,11 @@ before all the work is done.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import sys
 import time
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import click
 import numpy as np
@@ -38,6 +37,64 @@ class FiniteFloat(click.ParamType):
 
 
 FINITE = FiniteFloat()
+
+
+# -- choices that come from the registries --------------------------------
+def _strategy_names() -> Sequence[str]:
+    from .strategies import strategy_names
+
+    return strategy_names()
+
+
+def _metric_names() -> Sequence[str]:
+    from .rollout import ALL_METRICS
+
+    return ALL_METRICS
+
+
+def _exploration_names() -> Sequence[str]:
+    from .observer_config import EXPLORATIONS
+
+    return EXPLORATIONS
+
+
+def _scale_names() -> Sequence[str]:
+    from .config import SCALES
+
+    return SCALES
+
+
+class RegistryChoice(click.Choice):
+    """A ``click.Choice`` whose choices are read from a registry when needed.
+
+    So a strategy registered after this module was imported (by a user's
+    code that then calls :func:`main`) is a valid ``--strategy``.
+    """
+
+    def __init__(self, source: Callable[[], Sequence[str]]) -> None:
+        self._source = source
+        super().__init__((), case_sensitive=True)
+
+    @property  # type: ignore[override]
+    def choices(self) -> Sequence[str]:
+        return tuple(self._source())
+
+    @choices.setter
+    def choices(self, value: Sequence[str]) -> None:  # click.Choice sets it once
+        pass
+
+
+class StrategyOption(click.Option):
+    """``--strategy``: its help lists every registered strategy with its description."""
+
+    def get_help_record(self, ctx: click.Context) -> tuple[str, str] | None:
+        from .strategies import DEFAULT_STRATEGY, STRATEGIES
+
+        parts = "; ".join(f"'{n}' {s.description}" for n, s in STRATEGIES.items())
+        self.help = f"{self.help_prefix}: {parts}. [default: {DEFAULT_STRATEGY}]"
+        return super().get_help_record(ctx)
+
+    help_prefix = "Observer search"
 SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Root seed (one integer).")
 ENV = click.option("--env", "env", required=True, metavar="ENV", help="World: car, car-trap or epuck (or a registered one).")
 
@@ -93,31 +150,24 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
     click.echo("\n".join(lines), err=True)
 
 
-def _observer_overrides(config, trajectories=None, generations=None, metric=None, exploration=None, strategy=None, iterations=None):
-    from .eea import strategy_preset, with_overrides
+def _configure(scale: str, env: str, strategy: str | None = None, **observer: Any):
+    """The scale's configuration with the strategy's preset and the options given (the one place)."""
+    from .config import configure, scale_config
 
-    obs = config.observer
-    if strategy is not None:
-        obs = dataclasses.replace(obs, **strategy_preset(strategy))
-    obs = with_overrides(
-        obs, trajectories=trajectories, generations=generations, metric=metric, exploration=exploration, lm_iterations=iterations
-    )
-    obs.validate()
-    return dataclasses.replace(config, observer=obs)
+    return configure(scale_config(scale, env), strategy, **observer)
 
 
-METRIC_NAMES = ("position", "delta", "blend", "onestep")
-STRATEGY_NAMES = ("lm", "restarts", "islands", "paper", "cmaes")
-METRIC = click.option("--metric", type=click.Choice(METRIC_NAMES), default=None, help="How models are compared with the actor's trajectories: 'delta' is the paper's per-step dx, dy of free-running models (Figure 3); 'position' compares positions at equal times; 'blend' adds both; 'onestep' puts the model at each observed pose and compares its next pose. [default: position]")
-STRATEGY = click.option("--strategy", type=click.Choice(STRATEGY_NAMES), default=None, help="Observer search: 'lm' Levenberg-Marquardt on one-step residuals from five starts; 'paper' the published single-population ES; 'islands' five ES populations; 'restarts' islands that restart when stalled; 'cmaes' five CMA-ES islands (pip install 'robotom[cma]'). [default: lm]")
+METRIC = click.option("--metric", type=RegistryChoice(_metric_names), default=None, help="How models are compared with the actor's trajectories: 'delta' is the paper's per-step dx, dy of free-running models (Figure 3); 'position' compares positions at equal times; 'blend' adds both; 'onestep' puts the model at each observed pose and compares its next pose. [default: position]")
+STRATEGY = click.option("--strategy", cls=StrategyOption, type=RegistryChoice(_strategy_names), default=None)
 ITERATIONS = click.option("--iterations", type=click.IntRange(min=1), default=None, help="Strategy lm: Levenberg-Marquardt iterations per EEA cycle. [default: the scale's]")
-EXPLORATION = click.option("--exploration", type=click.Choice(["eea", "random"]), default=None, help="Next light: where the models disagree most (eea) or at random. [default: eea]")
+EXPLORATION = click.option("--exploration", type=RegistryChoice(_exploration_names), default=None, help="Next light: where the models disagree most (eea) or at random. [default: eea]")
+SCALE = click.option("--scale", type=RegistryChoice(_scale_names), default="quick", show_default=True, help="smoke: seconds, learns little; quick: the default; paper: the paper's sizes.")
 
 
 @main.command()
 @ENV
 @SEED
-@click.option("--scale", type=click.Choice(["smoke", "quick", "paper"]), default="quick", show_default=True)
+@SCALE
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
 @STRATEGY
 @METRIC
@@ -125,11 +175,10 @@ EXPLORATION = click.option("--exploration", type=click.Choice(["eea", "random"])
 def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None) -> None:
     """Actor learning, then EEA, then exploitation; writes OUT/report.json."""
     from . import pipeline
-    from .config import scale_config
     from .progress import TerminalProgress
 
     world = _world(env)
-    config = _observer_overrides(scale_config(scale, env), metric=metric, exploration=exploration, strategy=strategy)
+    config = _configure(scale, env, strategy, metric=metric, exploration=exploration)
     bar = TerminalProgress()
     t0 = time.monotonic()
     try:
@@ -148,7 +197,7 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end. [default: 12]")
 @click.option("--generations", type=click.IntRange(min=1), default=None, help="ES strategies: estimation generations in all. [default: the scale's]")
 @ITERATIONS
-@click.option("--scale", type=click.Choice(["smoke", "quick", "paper"]), default="quick", show_default=True)
+@SCALE
 @SEED
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
 @STRATEGY
@@ -158,12 +207,14 @@ def observe(env: str, actor_spec: str, trajectories: int | None, generations: in
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
-    from .config import scale_config
     from .progress import TerminalProgress
 
     world = _world(env)
     actor = load_actor(actor_spec, world)
-    config = _observer_overrides(scale_config(scale, env), trajectories, generations, metric, exploration, strategy, iterations)
+    config = _configure(
+        scale, env, strategy, trajectories=trajectories, generations=generations, metric=metric,
+        exploration=exploration, lm_iterations=iterations,
+    )
     bar = TerminalProgress()
     t0 = time.monotonic()
     try:
@@ -199,10 +250,13 @@ def simulate(env: str, spec: str, light: tuple[float, float], start: tuple[float
     click.echo("\n".join(lines))
 
 
-def _choices(allowed: tuple[str, ...]):
+def _choices(source: Callable[[], Sequence[str]]):
+    """Callback for a comma-separated list of names from a registry."""
+
     def convert(ctx: Any, param: Any, value: str | None) -> list[str] | None:
         if value is None:
             return None
+        allowed = tuple(source())
         items = [v.strip() for v in value.split(",") if v.strip()]
         bad = [v for v in items if v not in allowed]
         if bad or not items:
@@ -215,27 +269,26 @@ def _choices(allowed: tuple[str, ...]):
 @main.command()
 @ENV
 @click.option("--seeds", type=click.IntRange(min=1, max=10000), default=20, show_default=True, help="Observer runs (seeds 0..N-1).")
-@click.option("--strategy", default=None, callback=_choices(STRATEGY_NAMES), help="Comma-separated strategies to compare. [default: the default strategy]")
-@click.option("--metric", default=None, callback=_choices(METRIC_NAMES), help="Comma-separated trajectory distances to compare.")
-@click.option("--exploration", default=None, callback=_choices(("eea", "random")), help="Comma-separated: eea, random.")
+@click.option("--strategy", default=None, callback=_choices(_strategy_names), help="Comma-separated strategies to compare. [default: the default strategy]")
+@click.option("--metric", default=None, callback=_choices(_metric_names), help="Comma-separated trajectory distances to compare.")
+@click.option("--exploration", default=None, callback=_choices(_exploration_names), help="Comma-separated: eea, random.")
 @click.option("--actor", "actor_spec", default=None, metavar="SPEC", help="A fixed actor (file or MODULE:NAME). [default: each seed's learned actor, as `run` makes it]")
 @click.option("--threshold", type=click.FloatRange(min=0, min_open=True), default=0.1, show_default=True, help="Success: best model's held-out error at most this fraction of the actor's path extent.")
 @click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end.")
 @click.option("--generations", type=click.IntRange(min=1), default=None, help="ES strategies: estimation generations in all.")
 @ITERATIONS
-@click.option("--scale", type=click.Choice(["smoke", "quick", "paper"]), default="quick", show_default=True)
+@SCALE
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
 def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, threshold, trajectories, generations, iterations, scale, out) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
     from .actors import load_actor
-    from .config import scale_config
     from .io import atomic_write_json, atomic_write_text
     from .progress import TerminalProgress
 
     world = _world(env)
     actor = load_actor(actor_spec, world) if actor_spec else None
-    config = _observer_overrides(scale_config(scale, env), trajectories, generations, iterations=iterations)
+    config = _configure(scale, env, trajectories=trajectories, generations=generations, lm_iterations=iterations)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration])
     bar = TerminalProgress()
@@ -258,7 +311,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, thres
 
 @main.command()
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder; an existing one is resumed.")
-@click.option("--scale", type=click.Choice(["smoke", "quick", "paper"]), default="quick", show_default=True)
+@SCALE
 @click.option("--runs", type=click.IntRange(min=1, max=1000), default=5, show_default=True, help="Runs per world (the paper: 5).")
 @click.option("--envs", default="car,car-trap,epuck", show_default=True, help="Comma-separated worlds.")
 @SEED

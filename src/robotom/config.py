@@ -1,4 +1,4 @@
-"""Run configuration: frozen dataclasses and the two scales.
+"""Run configuration: frozen dataclasses, the scales, presets and overrides, and reading a config back.
 
 ``smoke`` runs in seconds and learns little: it exercises the plumbing.
 ``quick`` is sized to finish ``robotom run`` in about a minute on one core;
@@ -10,18 +10,27 @@ in the paper) or 1000 (the e-puck, Enki in the paper), over 12 EEA cycles
 The generations are those of the ES strategies; the default ``"lm"``
 strategy (Levenberg-Marquardt) counts iterations per cycle instead, and
 gets five times as many at the paper's scale as at the quick one.
+
+Every configuration dataclass validates itself when built, so a
+configuration that exists can run. :func:`configure` is the one place a
+strategy's preset and a user's overrides are applied; :func:`from_dict`
+rebuilds any configuration from the dict :meth:`RunConfig.to_dict` wrote
+(``report.json``'s ``config``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import types
+import typing
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from .actor_learning import ActorConfig
-from .eea import ObserverConfig
 from .errors import RobotomError
 from .exploitation import ExploitConfig
+from .observer_config import ObserverConfig
+from .strategies import get_strategy
 
 SCALES = ("smoke", "quick", "paper")
 
@@ -35,6 +44,8 @@ OBSERVER_GENERATIONS = {
 #: "lm" strategy: Levenberg-Marquardt iterations per EEA cycle, per scale
 LM_ITERATIONS = {"smoke": 3, "quick": 40, "paper": 200}
 
+T = TypeVar("T")
+
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -45,12 +56,21 @@ class RunConfig:
     exploit: ExploitConfig = field(default_factory=ExploitConfig)
     n_heldout: int = 20  #: held-out lights for prediction errors
 
+    def __post_init__(self) -> None:
+        if self.n_heldout < 1:
+            raise RobotomError("n_heldout must be at least 1")
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
+    @classmethod
+    def from_dict(cls, data: Any) -> "RunConfig":
+        """The configuration :meth:`to_dict` wrote (also after a JSON round trip)."""
+        return from_dict(cls, data)
+
 
 def scale_config(scale: str, env: str) -> RunConfig:
-    """The configuration of ``scale`` ("quick" or "paper") for world ``env``."""
+    """The configuration of ``scale`` ("smoke", "quick" or "paper") for world ``env``."""
     if scale not in SCALES:
         raise RobotomError(f"unknown scale {scale!r} (known: {', '.join(SCALES)})")
     gens = OBSERVER_GENERATIONS[scale]
@@ -65,3 +85,83 @@ def scale_config(scale: str, env: str) -> RunConfig:
             n_heldout=5,
         )
     return RunConfig(observer=ObserverConfig(generations=generations, lm_iterations=LM_ITERATIONS[scale]))
+
+
+def configure(config: RunConfig, strategy: str | None = None, **observer: Any) -> RunConfig:
+    """``config`` with strategy ``strategy``'s preset and then the given observer fields applied.
+
+    ``None`` values are ignored (an option the user did not give), so the
+    command line passes its options straight through. Validated as built:
+    a bad value is a one-line :class:`RobotomError`.
+    """
+    fields = dict(get_strategy(strategy).preset()) if strategy is not None else {}
+    known = {f.name for f in dataclasses.fields(ObserverConfig)}
+    unknown = sorted(set(observer) - known)
+    if unknown:
+        raise RobotomError(f"unknown observer setting(s) {', '.join(unknown)}")
+    fields.update({k: v for k, v in observer.items() if v is not None})
+    return dataclasses.replace(config, observer=dataclasses.replace(config.observer, **fields))
+
+
+# -- reading a configuration back ------------------------------------------
+def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
+    """An instance of dataclass ``cls`` from a dict of its fields (missing fields: defaults).
+
+    Nested dataclasses, tuples and optional values are rebuilt from their
+    type annotations; an unknown key or a value of the wrong type is a
+    one-line :class:`RobotomError` naming it (``where`` is its path).
+    """
+    if not isinstance(data, dict):
+        raise RobotomError(f"{where}: expected an object, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise RobotomError(f"{where}: unknown key(s) {', '.join(map(str, unknown))}")
+    kwargs = {k: _convert(hints[k], v, f"{where}.{k}") for k, v in data.items()}
+    return cls(**kwargs)
+
+
+def _convert(hint: Any, value: Any, where: str) -> Any:
+    origin = typing.get_origin(hint)
+    if dataclasses.is_dataclass(hint):
+        return from_dict(hint, value, where)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _convert(a, value, where)
+            except RobotomError as exc:
+                errors.append(str(exc))
+        raise RobotomError(errors[0] if errors else f"{where}: unexpected value {value!r}")
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise RobotomError(f"{where}: expected a list, got {type(value).__name__}")
+        args = typing.get_args(hint)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{where}[{i}]") for i, v in enumerate(value))
+        if len(args) != len(value):
+            raise RobotomError(f"{where}: expected {len(args)} items, got {len(value)}")
+        return tuple(_convert(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise RobotomError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise RobotomError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise RobotomError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise RobotomError(f"{where}: expected a string, got {value!r}")
+        return value
+    raise RobotomError(f"{where}: cannot read a value of type {hint!r}")

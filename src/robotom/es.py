@@ -37,6 +37,12 @@ class ESConfig:
     init_range: float = 0.2  #: weights start in U[-init_range, init_range]
     init_sigma: float = 0.05  #: initial self-adaptive step size
 
+    def __post_init__(self) -> None:
+        if self.population < 1 or not self.init_range >= 0 or not self.init_sigma > 0:
+            from .errors import RobotomError
+
+            raise RobotomError("es: population must be at least 1, init_range non-negative, init_sigma positive")
+
     def tau(self, n_weights: int) -> float:
         """tau = 1 / sqrt(2 sqrt(N_w)) (Section 3.1)."""
         return 1.0 / math.sqrt(2.0 * math.sqrt(n_weights))

@@ -1,6 +1,6 @@
 """Batched Levenberg-Marquardt for nonlinear least squares.
 
-The ``"lm"`` observer strategy (:mod:`robotom.eea`) fits models to the bank
+The ``"lm"`` observer strategy (:mod:`robotom.strategies.lm`) fits models to the bank
 by minimising the sum of squared one-step residuals
 (:func:`robotom.rollout.onestep_residuals`): the prediction-error method of
 system identification, where the ES strategies evolve free-running models.
@@ -42,6 +42,17 @@ class LMConfig:
     max_damping: float = 1e12
     fd_step: float = 1e-7  #: forward-difference step, relative to 1 + |p|
     ridge: float = 1e-9  #: eps above: keeps J'J invertible where a weight does nothing
+
+    def __post_init__(self) -> None:
+        ok = (
+            self.init_range >= 0 and self.init_damping > 0 and len(self.trial_factors) > 0
+            and all(f > 0 for f in self.trial_factors) and self.reject_factor > 1
+            and 0 < self.min_damping <= self.max_damping and self.fd_step > 0 and self.ridge >= 0
+        )
+        if not ok:
+            from .errors import RobotomError
+
+            raise RobotomError("lm: damping, trial factors, reject factor and step must be positive (reject factor above 1)")
 
 
 def cost(residuals: np.ndarray) -> np.ndarray:

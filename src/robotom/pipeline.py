@@ -3,9 +3,16 @@
 :func:`run` learns an actor, lets the observer model it with EEA, and then
 uses the models to lure the actor into traps; :func:`observe` runs only the
 observer against an actor a user supplies. Both take one integer seed and
-derive every generator from it with ``SeedSequence.spawn``, so the same
-seed gives the same numbers, and return a :class:`Outcome` that
-:func:`write_outcome` saves (every file atomically, ``report.json`` last).
+derive every generator from it with ``SeedSequence.spawn``
+(:func:`generators`), so the same seed gives the same numbers, and return
+an :class:`Outcome` that :func:`write_outcome` saves through
+:mod:`robotom.runfolder` (every file atomically, ``report.json`` last).
+
+Both are chains of the public phase functions, which ``robotom study`` and
+``robotom reproduce`` chain too: :func:`actor_phase` (step 1),
+:func:`heldout_phase` (the lights no model ever sees),
+:func:`observer_phase` (steps 2-3, EEA with its hooks) and
+:func:`exploit_phase` (step 4).
 
 ``report.json`` (documented in the README) holds:
 
@@ -23,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -32,16 +39,15 @@ from .actor_learning import learn_actor
 from .actors import Actor, observe_actor
 from .config import RunConfig
 from .controller import Controller
-from .eea import EEAResult, Observer
+from .checkpoint import Checkpoint
+from .eea import EEAResult, HeldoutHook, Hook, Observer, ProgressHook
 from .exploitation import ExploitResult, exploit
-from .io import atomic_write_json
+from . import runfolder
 from .placement import decode, random_placements
 from .prediction import ensemble_mean, ensemble_spread, mean_step_length, prediction_error, straight_line
 from .rollout import rollout
 from .worlds.base import Scene, World
 from .progress import Progress
-
-
 
 @dataclass(frozen=True)
 class Outcome:
@@ -51,11 +57,15 @@ class Outcome:
     exploitation: ExploitResult | None = None
 
 
-def _generators(seed: int | np.random.SeedSequence) -> dict[str, np.random.Generator]:
-    names = ("actor", "observer", "heldout")
+#: the generators one seed becomes, in the order they are spawned
+GENERATORS = ("actor", "observer", "heldout")
+
+
+def generators(seed: int | np.random.SeedSequence) -> dict[str, np.random.Generator]:
+    """One generator per phase (:data:`GENERATORS`), children of ``seed``'s ``SeedSequence``."""
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-    children = ss.spawn(len(names))
-    return {n: np.random.default_rng(c) for n, c in zip(names, children)}
+    children = ss.spawn(len(GENERATORS))
+    return {n: np.random.default_rng(c) for n, c in zip(GENERATORS, children)}
 
 
 def heldout_errors(world: World, result: EEAResult, scene: Scene, actual: np.ndarray) -> dict[str, Any]:
@@ -90,23 +100,60 @@ def spearman(a: np.ndarray, b: np.ndarray) -> float | None:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-def _observer_phase(
+# -- the phases --------------------------------------------------------------
+def actor_phase(
+    world: World, config: RunConfig, rng: np.random.Generator, progress: Progress | None = None
+) -> tuple[Controller, dict[str, Any]]:
+    """Step 1: learn the actor (and its acceptance record)."""
+    if progress is not None:
+        progress("actor", 0, 1)
+    actor, record = learn_actor(world, rng, config.actor)
+    if progress is not None:
+        progress("actor", 1, 1)
+    return actor, record
+
+
+def heldout_phase(world: World, actor: Actor, config: RunConfig, rng: np.random.Generator) -> tuple[Scene, np.ndarray]:
+    """``config.n_heldout`` random lights and the actor's trajectories there (never shown to the observer)."""
+    scene = decode(world, random_placements(world, config.n_heldout, rng))
+    return scene, observe_actor(world, actor, scene)
+
+
+def observer_phase(
     world: World,
     actor: Actor,
     config: RunConfig,
-    gens: dict[str, np.random.Generator],
-    progress: Progress | None,
+    rng: np.random.Generator,
+    heldout: tuple[Scene, np.ndarray],
+    progress: Progress | None = None,
     checkpoint: str | Path | None = None,
+    hooks: Sequence[Hook] = (),
 ) -> tuple[EEAResult, dict[str, Any]]:
-    def observe_fn(scene: Scene) -> np.ndarray:
-        return observe_actor(world, actor, scene)
+    """Steps 2-3: EEA against ``actor``, then its held-out errors (:func:`heldout_errors`).
 
-    held_scene = decode(world, random_placements(world, config.n_heldout, gens["heldout"]))
-    held_actual = observe_fn(held_scene)
-    result = Observer(world, config.observer).run(
-        observe_fn, gens["observer"], progress, heldout=(held_scene, held_actual), checkpoint=checkpoint
-    )
-    return result, heldout_errors(world, result, held_scene, held_actual)
+    The loop's hooks: held-out error per cycle, then the checkpoint (if
+    ``checkpoint``), then progress, then any ``hooks`` given.
+    """
+    chain: list[Hook] = [HeldoutHook(*heldout)]
+    if checkpoint is not None:
+        chain.append(Checkpoint(checkpoint))
+    if progress is not None:
+        chain.append(ProgressHook(progress))
+    chain.extend(hooks)
+    result = Observer(world, config.observer).run(lambda s: observe_actor(world, actor, s), rng, chain)
+    return result, heldout_errors(world, result, *heldout)
+
+
+def exploit_phase(
+    world: World, actor: Actor, result: EEAResult, config: RunConfig, progress: Progress | None = None
+) -> ExploitResult:
+    """Step 4: lure the actor into traps with the ensemble (row 0 the best model)."""
+    if progress is not None:
+        progress("exploitation", 0, 1)
+    ex = exploit(world, lambda s: observe_actor(world, actor, s), result.ensemble, result.layers, config.exploit)
+    if progress is not None:
+        progress("exploitation", 1, 1)
+    return ex
 
 
 def _seed_value(seed: int | np.random.SeedSequence) -> Any:
@@ -115,7 +162,8 @@ def _seed_value(seed: int | np.random.SeedSequence) -> Any:
     return int(seed)
 
 
-def _base_report(world: World, seed: int | np.random.SeedSequence, config: RunConfig, command: str) -> dict[str, Any]:
+def base_report(world: World, seed: int | np.random.SeedSequence, config: RunConfig, command: str) -> dict[str, Any]:
+    """What produced a report: command, world, seed, configuration, version."""
     return {
         "command": command,
         "env": world.name,
@@ -126,6 +174,7 @@ def _base_report(world: World, seed: int | np.random.SeedSequence, config: RunCo
     }
 
 
+# -- end to end ----------------------------------------------------------------
 def run(
     world: World,
     seed: int | np.random.SeedSequence,
@@ -136,23 +185,16 @@ def run(
     """Actor learning, EEA, exploitation; see the module docstring.
 
     With ``checkpoint``, EEA saves its state there after every cycle and
-    resumes from it (see :meth:`robotom.eea.Observer.run`).
+    resumes from it (:class:`robotom.checkpoint.Checkpoint`).
     """
-    gens = _generators(seed)
-    if progress is not None:
-        progress("actor", 0, 1)
-    actor, actor_record = learn_actor(world, gens["actor"], config.actor)
-    if progress is not None:
-        progress("actor", 1, 1)
-    result, held = _observer_phase(world, actor, config, gens, progress, checkpoint)
-    if progress is not None:
-        progress("exploitation", 0, 1)
-    ex = exploit(world, lambda s: observe_actor(world, actor, s), result.ensemble, result.layers, config.exploit)
-    if progress is not None:
-        progress("exploitation", 1, 1)
-    report = _base_report(world, seed, config, "run")
+    gens = generators(seed)
+    actor, actor_record = actor_phase(world, config, gens["actor"], progress)
+    held = heldout_phase(world, actor, config, gens["heldout"])
+    result, held_errors = observer_phase(world, actor, config, gens["observer"], held, progress, checkpoint)
+    ex = exploit_phase(world, actor, result, config, progress)
+    report = base_report(world, seed, config, "run")
     report["errors"] = ex.summary()
-    report["heldout"] = held
+    report["heldout"] = held_errors
     report["actor"] = actor_record
     report["history"] = result.history
     return Outcome(report, result, actor, ex)
@@ -167,22 +209,16 @@ def observe(
     checkpoint: str | Path | None = None,
 ) -> Outcome:
     """EEA against a given actor, with held-out prediction errors."""
-    gens = _generators(seed)
-    result, held = _observer_phase(world, actor, config, gens, progress, checkpoint)
-    report = _base_report(world, seed, config, "observe")
+    gens = generators(seed)
+    held = heldout_phase(world, actor, config, gens["heldout"])
+    result, held_errors = observer_phase(world, actor, config, gens["observer"], held, progress, checkpoint)
+    report = base_report(world, seed, config, "observe")
     report["actor"] = {"spec": getattr(actor, "name", "controller")}
-    report["heldout"] = held
+    report["heldout"] = held_errors
     report["history"] = result.history
     return Outcome(report, result)
 
 
 def write_outcome(out: str | Path, outcome: Outcome, world: World) -> None:
-    """Save models, actor, report (each file atomically; ``report.json`` last)."""
-    out = Path(out)
-    models = outcome.eea.controllers(world.name)
-    for i, m in enumerate(models):
-        m.save(out / "models" / f"model_{i}.json")
-    models[0].save(out / "models" / "best.json")
-    if outcome.actor is not None:
-        outcome.actor.save(out / "actor.json")
-    atomic_write_json(out / "report.json", outcome.report)
+    """Save models, actor and report as a run folder (:func:`robotom.runfolder.write_run`)."""
+    runfolder.write_run(out, outcome.report, outcome.eea.controllers(world.name), outcome.actor)

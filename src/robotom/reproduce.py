@@ -25,8 +25,6 @@ Output under ``DIR``:
 
 from __future__ import annotations
 
-import dataclasses
-import io
 import json
 import math
 import zlib
@@ -36,10 +34,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .config import scale_config
-from .eea import strategy_preset
+from . import runfolder
+from .config import configure, scale_config
 from .errors import RobotomError
-from .io import atomic_write_bytes, atomic_write_json, atomic_write_text, to_json
+from .io import atomic_write_json, atomic_write_text, to_json
 from .progress import Progress
 
 STRATEGY_KEYS = ("straight_line", "tom_single", "tom_ensemble")
@@ -74,15 +72,7 @@ class Task:
 
 
 def _config(task: Task):
-    from .eea import with_overrides
-
-    config = scale_config(task.scale, task.env)
-    obs = config.observer
-    if task.strategy is not None:
-        obs = dataclasses.replace(obs, **strategy_preset(task.strategy))
-    obs = with_overrides(obs, metric=task.metric)
-    obs.validate()
-    return dataclasses.replace(config, observer=obs)
+    return configure(scale_config(task.scale, task.env), task.strategy, metric=task.metric)
 
 
 def check_finished(task: Task) -> None:
@@ -121,38 +111,16 @@ def run_task(task: Task) -> dict[str, Any]:
     task.run_dir.mkdir(parents=True, exist_ok=True)
     eea_ckpt, random_ckpt = task.run_dir / "eea.ckpt.npz", task.run_dir / "random.ckpt.npz"
     outcome = pipeline.run(world, task.seed(), config, checkpoint=eea_ckpt)
-    passive_config = dataclasses.replace(config, observer=dataclasses.replace(config.observer, exploration="random"))
+    passive_config = configure(config, exploration="random")
     passive = pipeline.observe(world, outcome.actor, task.seed(), passive_config, checkpoint=random_ckpt)
     report = dict(outcome.report)
     report["run"] = task.run
     report["random"] = {"history": passive.report["history"], "heldout": passive.report["heldout"]}
-    _save_data(task.run_dir / "data.npz", outcome, passive)
-    atomic_write_json(report_path, report)
+    data = runfolder.run_data_arrays(outcome.actor, outcome.eea, outcome.exploitation, passive.eea)
+    runfolder.write_run(task.run_dir, report, outcome.eea.controllers(world.name), outcome.actor, data)
     for p in (eea_ckpt, random_ckpt):
         p.unlink(missing_ok=True)
-    return report
-
-
-def _save_data(path: Path, outcome: Any, passive: Any) -> None:
-    ex = outcome.exploitation
-    arrays = {
-        "actor_params": outcome.actor.params,
-        "actor_layers": np.asarray(outcome.actor.layers),
-        "model_params": outcome.eea.ensemble,
-        "model_layers": np.asarray(outcome.eea.layers),
-        "trace": outcome.eea.trace,
-        "trace_random": passive.eea.trace,
-        "cycle_best": outcome.eea.cycle_best,
-        "bank_lights": outcome.eea.scene.lights,
-        "bank_traps": outcome.eea.scene.traps,
-        "exploit_trap_angles": ex.trap_angles,
-    }
-    for k in STRATEGY_KEYS:
-        arrays[f"exploit_light_angles_{k}"] = ex.light_angles[k]
-        arrays[f"exploit_errors_{k}"] = ex.errors[k]
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+    return json.loads(report_path.read_text())
 
 
 # -- executors -------------------------------------------------------------
@@ -164,11 +132,14 @@ def _init_worker() -> None:
 
 
 def _expected_cost(task: Task) -> float:
+    """The run's work as its strategy estimates it (model-steps), to schedule the longest first."""
+    from .controller import layer_sizes, n_params
     from .worlds import make_world
 
     obs = _config(task).observer
-    # steps x estimation rounds (ES generations or LM iterations) x islands
-    return make_world(task.env).steps * obs.generations_per_cycle() * obs.trajectories * obs.n_islands()
+    world = make_world(task.env)
+    n_w = n_params(layer_sizes(world.n_inputs, obs.hidden, world.n_outputs))
+    return obs.search.cost(obs, world, n_w)
 
 
 def execute_local(tasks: Sequence[Task], workers: int, progress: Progress | None) -> list[dict[str, Any]]:
@@ -393,8 +364,8 @@ def reproduce(
     atomic_write_text(out / "active_vs_passive.md", active_vs_passive_markdown(avp) + "\n")
     paths: list[str] = []
     if figures:
-        from .figures import load_run, make_figures
+        from .figures import make_figures
 
-        data = {env: [load_run(t.run_dir) for t in tasks if t.env == env] for env in envs}
+        data = {env: [runfolder.load_run(t.run_dir) for t in tasks if t.env == env] for env in envs}
         paths = [str(p) for p in make_figures(data, out / "figures")]
     return {"table3": t3, "active_vs_passive": avp, "figures": paths}

@@ -28,16 +28,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .actor_learning import learn_actor
-from .actors import Actor, observe_actor
-from .config import RunConfig
-from .eea import strategy_preset
-from .exploitation import exploit
-from .pipeline import _generators, observe
-from .worlds.base import World
+from .actors import Actor
+from .config import RunConfig, configure as configure_run
+from .pipeline import actor_phase, exploit_phase, generators, observe
 from .progress import Progress
-
-
+from .worlds.base import World
 
 #: cm: the ensemble counts as no worse than the single model in exploitation
 #: when its mean closest approach to the trap is at most this much larger
@@ -61,11 +56,8 @@ def variants(strategies: Sequence[str], metrics: Sequence[str], explorations: Se
 
 
 def configure(config: RunConfig, variant: Variant) -> RunConfig:
-    obs = dataclasses.replace(
-        config.observer, **strategy_preset(variant.strategy), metric=variant.metric, exploration=variant.exploration
-    )
-    obs.validate()
-    return dataclasses.replace(config, observer=obs)
+    """``config`` with the variant's strategy preset, metric and exploration."""
+    return configure_run(config, variant.strategy, metric=variant.metric, exploration=variant.exploration)
 
 
 def run_one(world: World, actor: Actor, seed: int, config: RunConfig, threshold: float) -> dict[str, Any]:
@@ -74,7 +66,7 @@ def run_one(world: World, actor: Actor, seed: int, config: RunConfig, threshold:
     seconds = time.perf_counter() - t0
     held = outcome.report["heldout"]
     extent = held["path_extent"]
-    ex = exploit(world, lambda s: observe_actor(world, actor, s), outcome.eea.ensemble, outcome.eea.layers, config.exploit)
+    ex = exploit_phase(world, actor, outcome.eea, config)
     sle = float(ex.errors["straight_line"].mean())
     best_ratio = held["tom_single"]["mean"] / extent
     return {
@@ -110,7 +102,7 @@ def study(
     actors: dict[int, Actor] = {}
     for i, (variant, seed) in enumerate(itertools.product(variant_list, seeds)):
         if actor is None and seed not in actors:
-            actors[seed] = learn_actor(world, _generators(seed)["actor"], config.actor)[0]
+            actors[seed] = actor_phase(world, config, generators(seed)["actor"])[0]
         a = actor if actor is not None else actors[seed]
         row = run_one(world, a, seed, configure(config, variant), threshold)
         rows.append({"variant": variant.label, **dataclasses.asdict(variant), **row})

@@ -1,0 +1,90 @@
+"""The observer's configuration (Sections 3.2-3.3): one frozen dataclass, validated when built.
+
+The strategy-specific sections (``es``, ``lm``, ``cma``) sit beside the
+EEA settings; which of them a run uses is the strategy's business
+(:mod:`robotom.strategies`). :func:`robotom.config.configure` applies a
+strategy's preset and a user's overrides in one step, and
+:func:`robotom.config.from_dict` rebuilds a configuration from the dict a
+report holds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .errors import RobotomError
+from .es import ESConfig
+from .lm import LMConfig
+from .rollout import ALL_METRICS
+from .strategies import DEFAULT_STRATEGY, ROBUST_ES, CMAConfig, Strategy, get_strategy
+
+#: how the next light is chosen: where the models disagree most, or at random (the passive baseline)
+EXPLORATIONS = ("eea", "random")
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    """Observer learning and EEA; defaults: the default strategy (``lm``) with its preset."""
+
+    es: ESConfig = ROBUST_ES  #: the ES strategies' Section 3.1 settings
+    hidden: tuple[int, ...] = (4,)  #: the models' hidden layers
+    metric: str = "position"  #: bank distance: "delta" (Figure 3, per-step dx, dy), "position", "blend", "onestep"
+    generations: int = 3000  #: ES strategies: estimation generations in all, split over the cycles
+    trajectories: int = 12  #: trajectories in the bank at the end (EEA cycles)
+    n_models: int = 5  #: models returned (the paper's ensemble of five)
+    exploration: str = "eea"  #: "eea" (disagreement) or "random" (passive baseline)
+    explore_es: ESConfig = field(default_factory=lambda: ESConfig(population=20, init_sigma=0.1))
+    explore_generations: int = 20
+    strategy: str = DEFAULT_STRATEGY  #: a registered strategy (robotom.strategies)
+    islands: int = 5  #: independent searches (not "paper": one population)
+    restart_ratio: float = 3.0  #: restarting strategies: restart an island this much worse than the best
+    #: members within this ratio of the best model's bank distance form the
+    #: ensemble; None: all n_models (the paper's plain ensemble of five)
+    ensemble_tolerance: float | None = 2.0
+    #: cm: a model whose mean bank distance per step is below this always
+    #: joins the ensemble (ratios mean little when the best fits exactly)
+    ensemble_floor: float = 0.1
+    lm: LMConfig = LMConfig()  #: "lm": the Levenberg-Marquardt settings
+    lm_iterations: int = 40  #: "lm": iterations per estimation phase
+    cma: CMAConfig = CMAConfig()  #: "cmaes": the CMA-ES settings
+
+    def __post_init__(self) -> None:
+        strategy = get_strategy(self.strategy)  # an unknown name fails here
+        if self.metric not in ALL_METRICS:
+            raise RobotomError(f"unknown metric {self.metric!r} (known: {', '.join(ALL_METRICS)})")
+        if self.exploration not in EXPLORATIONS:
+            raise RobotomError(f"unknown exploration {self.exploration!r} (known: {', '.join(EXPLORATIONS)})")
+        if self.trajectories < 1:
+            raise RobotomError("trajectories must be at least 1")
+        if self.generations < self.trajectories:
+            raise RobotomError("generations must be at least the number of trajectories")
+        if self.islands < 1:
+            raise RobotomError("islands must be at least 1")
+        if self.lm_iterations < 1:
+            raise RobotomError("lm_iterations must be at least 1")
+        if self.explore_generations < 0:
+            raise RobotomError("explore_generations must be at least 0")
+        if any(h < 1 for h in self.hidden):
+            raise RobotomError("hidden layers must have at least one neuron each")
+        if not self.restart_ratio >= 1:
+            raise RobotomError("restart_ratio must be at least 1")
+        if self.ensemble_tolerance is not None and not self.ensemble_tolerance >= 1:
+            raise RobotomError("ensemble_tolerance must be at least 1 (or None: every model votes)")
+        if not 1 <= self.n_models <= strategy.island_size(self) * strategy.n_islands(self):
+            raise RobotomError("n_models must be between 1 and the number of individuals")
+        strategy.check(self)
+
+    @property
+    def search(self) -> Strategy:
+        """The strategy object behind :attr:`strategy`."""
+        return get_strategy(self.strategy)
+
+    def n_islands(self) -> int:
+        return self.search.n_islands(self)
+
+    def island_size(self) -> int:
+        return self.search.island_size(self)
+
+    def budget_per_cycle(self) -> int:
+        """Budget of one estimation phase, in the strategy's unit (ES generations, LM iterations)."""
+        return self.search.budget_per_cycle(self)

@@ -1,0 +1,111 @@
+"""``lm`` (the default): the prediction-error method, Levenberg-Marquardt on one-step residuals.
+
+Each island is one random start, weights from U[-init_range, init_range],
+that Levenberg-Marquardt (:func:`robotom.lm.lm_iterate`) fits to the bank's
+*one-step* residuals: the model put at every observed pose of the actor,
+its next pose compared with the actor's
+(:func:`robotom.rollout.onestep_residuals`). Errors do not compound along
+a path, so the landscape has none of the stand-still and circling traps
+that stall the free-running fits. All islands' Jacobians and trial steps
+go through one batched kernel call per iteration. Islands are ranked by the
+free-running bank distance of ``metric``; islands far behind the best
+restart (as in ``restarts``). The budget counts LM iterations per cycle
+(``lm_iterations``), not ES generations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..lm import lm_iterate
+from ..rollout import onestep_residuals
+from .base import Bank, Problem, Strategy, finite
+
+
+@dataclass(frozen=True)
+class LMIsland:
+    """One Levenberg-Marquardt start."""
+
+    weights: np.ndarray  #: (N_w,)
+    damping: float  #: Marquardt's lambda after the last iteration
+    fitness: float = np.inf  #: bank distance (inf until evaluated)
+    phases: int = 0  #: estimation phases done
+
+
+class LMStrategy(Strategy):
+    name = "lm"
+    description = "Levenberg-Marquardt on one-step residuals from five starts"
+    budget_unit = "iteration"
+    restarts = True
+
+    def island_size(self, config: Any) -> int:
+        return 1
+
+    def budget_per_cycle(self, config: Any) -> int:
+        return config.lm_iterations
+
+    def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
+        # a Jacobian by forward differences (N_w + 1 residual evaluations) and the trial steps
+        return float(n_weights + 1 + len(config.lm.trial_factors))
+
+    def init_island(self, problem: Problem, rng: np.random.Generator) -> LMIsland:
+        c = problem.config.lm
+        w = rng.uniform(-c.init_range, c.init_range, size=(1, problem.n_weights))
+        return LMIsland(weights=w[0], damping=float(c.init_damping))
+
+    def estimate(
+        self,
+        problem: Problem,
+        islands: Sequence[LMIsland],
+        bank: Bank,
+        budget: int,
+        rng: np.random.Generator,
+        trace: list[float] | None = None,
+    ) -> list[LMIsland]:
+        """``budget`` LM iterations of every island on the bank (no randomness inside)."""
+        k = len(bank)
+        fit = problem.distance(bank)
+        world, layers = problem.world, problem.layers
+
+        def residuals(params: np.ndarray) -> np.ndarray:
+            return onestep_residuals(world, params, layers, bank.scene, bank.traj).reshape(params.shape[0], -1)
+
+        last: list[np.ndarray] = []  # the bank distances after the latest iteration
+
+        def record(params: np.ndarray, _cost: np.ndarray) -> None:
+            if trace is not None:
+                last[:] = [fit(params)]
+                trace.append(float(np.nan_to_num(last[0], nan=np.inf).min()) / k)
+
+        params, damping, _ = lm_iterate(
+            np.stack([s.weights for s in islands]),
+            np.array([s.damping for s in islands]),
+            residuals,
+            budget,
+            problem.config.lm,
+            record,
+        )
+        f = finite(last[0] if last else fit(params))
+        return [LMIsland(params[i].copy(), float(damping[i]), float(f[i]), s.phases + 1) for i, s in enumerate(islands)]
+
+    def candidates(self, island: LMIsland) -> tuple[np.ndarray, np.ndarray]:
+        return island.weights[None], np.array([island.fitness])
+
+    def to_arrays(self, island: LMIsland) -> dict[str, np.ndarray]:
+        return {
+            "weights": island.weights,
+            "damping": np.asarray(island.damping),
+            "fitness": np.asarray(island.fitness),
+            "phases": np.asarray(island.phases),
+        }
+
+    def from_arrays(self, arrays: dict[str, np.ndarray]) -> LMIsland:
+        return LMIsland(
+            weights=np.asarray(arrays["weights"], dtype=np.float64),
+            damping=float(arrays["damping"]),
+            fitness=float(arrays["fitness"]),
+            phases=int(arrays["phases"]),
+        )

@@ -1,0 +1,185 @@
+"""The contract every registered observer strategy keeps, a user's own included."""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from robotom.actors import observe_actor
+from robotom.checkpoint import Checkpoint
+from robotom.config import configure, RunConfig
+from robotom.eea import Hook, Observer
+from robotom.errors import RobotomError
+from robotom.observer_config import ObserverConfig
+from robotom.rollout import bank_distance
+from robotom.strategies import STRATEGIES, Bank, Strategy, get_strategy, register_strategy, strategy_names
+from robotom.worlds import make_world
+
+
+@dataclass(frozen=True)
+class ClimberIsland:
+    weights: np.ndarray  #: (N_w,)
+    fitness: float
+    step: float
+
+
+class HillClimb(Strategy):
+    """A user's strategy: a (1 + 8) hill climber per island with a shrinking step."""
+
+    name = "hillclimb"
+    description = "a test's (1+8) hill climber"
+
+    def island_size(self, config):
+        return 1
+
+    def init_island(self, problem, rng):
+        return ClimberIsland(rng.uniform(-1, 1, problem.n_weights), np.inf, 0.5)
+
+    def estimate(self, problem, islands, bank, budget, rng, trace=None):
+        fit = problem.distance(bank)
+        f0 = fit(np.stack([s.weights for s in islands]))
+        islands = [ClimberIsland(s.weights, float(np.nan_to_num(f, nan=np.inf)), s.step) for s, f in zip(islands, f0)]
+        for _ in range(budget):
+            cand = np.concatenate([s.weights + s.step * rng.standard_normal((8, s.weights.size)) for s in islands])
+            f = np.nan_to_num(fit(cand), nan=np.inf).reshape(len(islands), 8)
+            out = []
+            for i, s in enumerate(islands):
+                j = int(np.argmin(f[i]))
+                if f[i, j] < s.fitness:
+                    out.append(ClimberIsland(cand[8 * i + j], float(f[i, j]), s.step * 1.2))
+                else:
+                    out.append(ClimberIsland(s.weights, s.fitness, s.step * 0.8))
+            islands = out
+            if trace is not None:
+                trace.append(min(s.fitness for s in islands) / len(bank))
+        return islands
+
+    def candidates(self, island):
+        return island.weights[None], np.array([island.fitness])
+
+    def to_arrays(self, island):
+        return {"weights": island.weights, "fitness": np.asarray(island.fitness), "step": np.asarray(island.step)}
+
+    def from_arrays(self, a):
+        return ClimberIsland(np.asarray(a["weights"], float), float(a["fitness"]), float(a["step"]))
+
+
+register_strategy(HillClimb(), overwrite=True)
+
+WORLD = "car"
+
+
+def small_config(name):
+    base = RunConfig(observer=ObserverConfig(generations=30, trajectories=3, lm_iterations=4, islands=3, n_models=3))
+    return configure(base, name).observer
+
+
+@pytest.fixture(scope="module")
+def actor(learned_actor):
+    return learned_actor(WORLD, 0)[0]
+
+
+def observe_fn(actor):
+    world = make_world(WORLD)
+    return lambda scene: observe_actor(world, actor, scene)
+
+
+class Killed(Exception):
+    pass
+
+
+class KillAfter(Hook):
+    def __init__(self, cycles):
+        self.cycles = cycles
+
+    def after_cycle(self, observer, state):
+        if state.cycle == self.cycles:
+            raise Killed
+
+
+def test_registry_lists_the_builtins_and_the_users_strategy():
+    assert {"lm", "paper", "islands", "restarts", "cmaes", "hillclimb"} <= set(strategy_names())
+    assert strategy_names()[0] == "lm"
+    assert get_strategy("hillclimb") is STRATEGIES["hillclimb"]
+    with pytest.raises(RobotomError, match="unknown strategy 'nope'"):
+        get_strategy("nope")
+    with pytest.raises(RobotomError, match="already registered"):
+        register_strategy(HillClimb())
+    with pytest.raises(RobotomError, match="Strategy instance"):
+        register_strategy(HillClimb)
+
+
+@pytest.mark.parametrize("name", strategy_names())
+def test_strategy_contract(name, actor, tmp_path):
+    world = make_world(WORLD)
+    cfg = small_config(name)
+    strategy = get_strategy(name)
+    observe = observe_fn(actor)
+
+    # Determinism: the same seed gives the same result, bit for bit.
+    a = Observer(world, cfg).run(observe, np.random.default_rng(9))
+    b = Observer(world, cfg).run(observe, np.random.default_rng(9))
+    np.testing.assert_array_equal(a.models, b.models)
+    np.testing.assert_array_equal(a.fitness, b.fitness)
+    np.testing.assert_array_equal(a.trace, b.trace)
+    assert a.history == b.history
+    c = Observer(world, cfg).run(observe, np.random.default_rng(10))
+    assert not np.array_equal(a.models, c.models)  # and the seed matters
+
+    # The history counts the strategy's own budget unit, cycle by cycle.
+    per = cfg.budget_per_cycle()
+    assert [h["trajectories"] for h in a.history] == [1, 2, 3]
+    assert [h[strategy.budget_unit] for h in a.history] == [per, 2 * per, 3 * per]
+    assert len(a.trace) == 3 * per
+
+    # Ranking: the returned fitness is each model's real distance on the whole bank, best first.
+    recomputed = bank_distance(world, a.models, a.layers, a.scene, a.trajectories, cfg.metric)
+    np.testing.assert_allclose(a.fitness, recomputed, rtol=1e-12)
+    assert np.all(np.diff(a.fitness) >= 0) and a.models.shape == (cfg.n_models, 22)
+
+    # Learning: the best model beats the best of many fresh starts on the same bank.
+    obs = Observer(world, cfg)
+    rng = np.random.default_rng(0)
+    fresh = np.concatenate([strategy.candidates(obs.init_island(rng))[0] for _ in range(10)])
+    assert a.fitness[0] < bank_distance(world, fresh, a.layers, a.scene, a.trajectories, cfg.metric).min()
+
+    # Checkpoint round trip of every island state: plain numeric arrays, nothing lost.
+    bank = Bank(a.scene, a.trajectories)
+    islands = obs.estimate([obs.init_island(rng) for _ in range(cfg.n_islands())], bank, rng, budget=2)
+    for s in islands:
+        arrays = strategy.to_arrays(s)
+        assert all(isinstance(v, np.ndarray) and v.dtype.kind in "fiub" for v in arrays.values())
+        back = strategy.to_arrays(strategy.from_arrays(arrays))
+        assert back.keys() == arrays.keys()
+        for k in arrays:
+            np.testing.assert_array_equal(back[k], arrays[k])
+        wa, fa = strategy.candidates(s)
+        wb, fb = strategy.candidates(strategy.from_arrays(arrays))
+        np.testing.assert_array_equal(wa, wb)
+        np.testing.assert_array_equal(fa, fb)
+
+    # Resume: a run killed after two cycles, resumed from its checkpoint with
+    # another generator, ends exactly where the uninterrupted run ends.
+    ckpt = tmp_path / "eea.ckpt.npz"
+    with pytest.raises(Killed):
+        Observer(world, cfg).run(observe, np.random.default_rng(9), [Checkpoint(ckpt), KillAfter(2)])
+    assert ckpt.exists()
+    resumed = Observer(world, cfg).run(observe, np.random.default_rng(12345), [Checkpoint(ckpt)])
+    np.testing.assert_array_equal(resumed.models, a.models)
+    np.testing.assert_array_equal(resumed.trajectories, a.trajectories)
+    np.testing.assert_array_equal(resumed.trace, a.trace)
+    assert resumed.history == a.history
+
+
+@pytest.mark.parametrize("name", strategy_names())
+def test_presets_and_costs(name):
+    cfg = small_config(name)
+    strategy = get_strategy(name)
+    assert cfg.strategy == name
+    for k, v in strategy.preset().items():
+        assert getattr(cfg, k) == v
+    world = make_world(WORLD)
+    cost = strategy.cost(cfg, world, 22)
+    assert cost > 0
+    longer = configure(RunConfig(observer=cfg), trajectories=6, generations=60).observer
+    assert strategy.cost(longer, world, 22) > cost
