@@ -7,13 +7,16 @@ import numba
 import numpy as np
 import pytest
 
-from robotom import placement
+from pngcheck import check_png
+
+from robotom import placement, runfolder
 from robotom.actor_learning import ActorConfig, learn_actor
 from robotom.actors import observe_actor
 from robotom.eea import Observer, ObserverConfig
 from robotom.errors import RobotomError
 from robotom.exploitation import STRATEGIES, ExploitConfig, exploit
 from robotom.figures import FIGURE_FILES, RunData, load_run, make_figures
+from robotom.figures.common import DPI, PANEL
 from robotom.worlds import make_world
 
 WORLDS = ("car", "epuck")
@@ -21,7 +24,7 @@ SEEDS = (0, 1)
 
 
 def write_run(run_dir, env, seed):
-    """One run: actor, EEA and random observers, exploitation; saved as the writer would."""
+    """One run: actor, EEA and random observers, exploitation; saved by the run folder's writer."""
     world = make_world(env)
     ctrl, _ = learn_actor(world, np.random.default_rng(seed), ActorConfig())
     rng = np.random.default_rng(100 + seed)
@@ -33,21 +36,8 @@ def write_run(run_dir, env, seed):
     rnd = Observer(world, ObserverConfig(generations=40, trajectories=3, exploration="random")).run(
         observe, rng, heldout=(held_scene, held_actual)
     )
-    ex = exploit(world, observe, res.models, res.layers, ExploitConfig(n_traps=12, n_candidates=24))
-    arrays = {
-        "actor_params": ctrl.params,
-        "actor_layers": np.asarray(ctrl.layers, dtype=np.int64),
-        "model_params": res.models,
-        "model_layers": np.asarray(res.layers, dtype=np.int64),
-        "trace": res.trace,
-        "trace_random": rnd.trace,
-        # No per-cycle models from the observer: the last best model, once per cycle.
-        "cycle_best": np.stack([res.models[0]] * len(res.history)),
-        "exploit_trap_angles": ex.trap_angles,
-    }
-    for s in STRATEGIES:
-        arrays[f"exploit_light_angles_{s}"] = ex.light_angles[s]
-        arrays[f"exploit_errors_{s}"] = ex.errors[s]
+    ex = exploit(world, observe, res.ensemble, res.layers, ExploitConfig(n_traps=12, n_candidates=24))
+    arrays = runfolder.run_data_arrays(ctrl, res, ex, rnd)
     report = {
         "env": env,
         "world": world.describe(),
@@ -55,9 +45,7 @@ def write_run(run_dir, env, seed):
         "history": res.history,
         "random": {"history": rnd.history},
     }
-    run_dir.mkdir(parents=True)
-    (run_dir / "report.json").write_text(json.dumps(report, default=list))
-    np.savez(run_dir / "data.npz", **arrays)
+    runfolder.write_run(run_dir, report, res.controllers(env), ctrl, arrays)
     return arrays
 
 
@@ -106,27 +94,39 @@ def test_load_run_round_trips_the_arrays(saved):
         assert all("heldout_best" in h for h in run.random_history)
 
 
-def check_pngs(paths, out_dir):
+def figure_sizes(n_worlds, n_cycle_columns):
+    """Each figure's size in inches, as laid out for ``n_worlds`` worlds (0.6 in for the title)."""
+    return {
+        "fig7_actor_trajectories.png": (n_worlds * (PANEL + 0.4), PANEL + 0.4 + 0.6),
+        "fig8_observer_progress.png": (PANEL * 1.6, PANEL + 0.6),
+        "fig9_eea_progress.png": (n_cycle_columns * PANEL, n_worlds * PANEL + 0.6),
+        "fig11_exploitation.png": (4 * PANEL, n_worlds * PANEL + 0.6),
+        "fig12_network_comparison.png": (2 * (PANEL + 0.8), PANEL + 0.4 + 0.6),
+        "fig_eea_vs_random.png": (n_worlds * (PANEL + 0.4), PANEL + 0.6),
+    }
+
+
+def check_pngs(paths, out_dir, n_worlds):
     assert [p.name for p in paths] == list(FIGURE_FILES)
+    sizes = figure_sizes(n_worlds, n_cycle_columns=3)  # 3 cycles: all three shown in Figure 9
     for p in paths:
         assert p.parent == out_dir
-        data = p.read_bytes()
-        assert data.startswith(b"\x89PNG\r\n\x1a\n"), p.name
-        assert len(data) > 10_000, (p.name, len(data))
+        w, h = sizes[p.name]
+        check_png(p, size_px=(w * DPI, h * DPI))
 
 
 def test_make_figures_writes_all_six_pngs(saved, tmp_path):
     _, _, runs = saved
     out = tmp_path / "figs" / "nested"
     paths = make_figures(runs, out)
-    check_pngs(paths, out)
+    check_pngs(paths, out, n_worlds=len(WORLDS))
 
 
 def test_a_subset_of_worlds_works(saved, tmp_path):
     _, _, runs = saved
     # One world, one run: no car for Figure 12, no band for the means.
     paths = make_figures({"epuck": runs["epuck"][:1]}, tmp_path)
-    check_pngs(paths, tmp_path)
+    check_pngs(paths, tmp_path, n_worlds=1)
 
 
 def test_no_runs_is_a_clear_error(tmp_path):
@@ -177,16 +177,27 @@ def test_missing_or_malformed_report_names_the_file(copy_of_run):
 
 def test_malformed_data_npz_names_the_file_and_the_array(copy_of_run):
     npz = copy_of_run / "data.npz"
-    with np.load(npz) as z:
-        arrays = {k: z[k] for k in z.files}
-    np.savez(npz, **{k: v for k, v in arrays.items() if k != "trace"})
+    arrays = runfolder.read_arrays(npz, runfolder.RUN_DATA)
+    runfolder.write_arrays(npz, {k: v for k, v in arrays.items() if k != "trace"}, runfolder.RUN_DATA)
     with pytest.raises(RobotomError, match="data.npz.*trace") as e:
         load_run(copy_of_run)
     one_line(e)
-    np.savez(npz, **{**arrays, "model_params": arrays["model_params"][:, :-1]})
+    runfolder.write_arrays(npz, {**arrays, "model_params": arrays["model_params"][:, :-1]}, runfolder.RUN_DATA)
     with pytest.raises(RobotomError, match="model_params"):
         load_run(copy_of_run)
     npz.write_bytes(b"not a zip file")
     with pytest.raises(RobotomError, match="data.npz.*not a readable") as e:
         load_run(copy_of_run)
     one_line(e)
+
+
+def test_a_run_folder_of_the_previous_release_still_loads(copy_of_run, saved):
+    """data.npz without format_version, report.json without format: read as version 1."""
+    root, all_arrays, _ = saved
+    arrays = all_arrays[root / "car-0"]
+    np.savez(copy_of_run / "data.npz", **arrays)
+    report = json.loads((copy_of_run / "report.json").read_text())
+    del report["format"]
+    (copy_of_run / "report.json").write_text(json.dumps(report))
+    run = load_run(copy_of_run)
+    np.testing.assert_array_equal(run.model_params, arrays["model_params"])
