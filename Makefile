@@ -1,29 +1,39 @@
 # Two commands set a fresh machine up (see README.md):
-#   make demo   - create .venv if missing, install robotom, run a quick end-to-end reproduction
-#   make test   - create .venv if missing, install robotom with its test extra, run the tests
+#   make demo   - create .venv if missing, install robotom (core only), run a quick end-to-end reproduction
+#   make test   - create .venv if missing, install robotom with its test extra, run every test
+# `make test-fast` runs the tests not marked slow (about a minute).
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 OUT ?= results/quick
 SEED ?= 0
 
-.PHONY: demo test venv clean
+.PHONY: demo test test-fast venv clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(VENV)/.installed: $(BIN)/python pyproject.toml
+# The core install: what `make demo` needs (numpy, numba, matplotlib, click).
+$(VENV)/.installed-core: $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e .
+	touch $@
+
+# The test extra on top: pytest, Ray, pycma.
+$(VENV)/.installed-test: $(VENV)/.installed-core
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $@
 
-venv: $(VENV)/.installed
+venv: $(VENV)/.installed-core
 
-demo: venv
+demo: $(VENV)/.installed-core
 	$(BIN)/robotom run --env car --scale quick --seed $(SEED) --out $(OUT)
 
-test: venv
+test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q
+
+test-fast: $(VENV)/.installed-test
+	$(BIN)/python -m pytest -q -m "not slow"
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

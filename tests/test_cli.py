@@ -132,6 +132,7 @@ def test_console_script_runs_as_installed():
     assert r.returncode == 2 and r.stderr.strip() == "robotom: error: unknown world 'nope' (known: car, car-trap, epuck)"
 
 
+@pytest.mark.slow
 def test_run_quick_end_to_end(tmp_path):
     r = invoke("run", "--env", "car", "--seed", 1, "--out", tmp_path)
     assert r.exit_code == 0, r.output
@@ -167,10 +168,26 @@ def test_observe_takes_the_lm_iterations_and_the_strategy(tmp_path):
     assert_clean_error(invoke(*base, "--iterations", 0, "--out", tmp_path / "x"), "--iterations")
 
 
-def test_the_command_line_offers_every_strategy_and_metric():
-    from robotom import cli
-    from robotom.eea import STRATEGIES
-    from robotom.rollout import ALL_METRICS
+def test_the_command_line_takes_its_choices_from_the_registries(tmp_path):
+    from robotom.strategies import STRATEGIES, register_strategy
+    from robotom.strategies.restarts import RestartsStrategy
 
-    assert set(cli.STRATEGY_NAMES) == set(STRATEGIES)
-    assert set(cli.METRIC_NAMES) == set(ALL_METRICS)
+    class Mine(RestartsStrategy):
+        name = "mine-restarts"
+        description = "a user's strategy"
+
+    register_strategy(Mine(), overwrite=True)
+    try:
+        help_text = invoke("observe", "--help").output
+        for name in STRATEGIES:
+            assert name in help_text
+        r = invoke("observe", "--env", "car", "--actor", "helper_actors:seeker", "--trajectories", 2, "--generations", 4,
+                   "--strategy", "mine-restarts", "--scale", "smoke", "--out", tmp_path / "mine")
+        assert r.exit_code == 0, r.output
+        report = json.loads((tmp_path / "mine" / "report.json").read_text())
+        assert report["config"]["observer"]["strategy"] == "mine-restarts"
+    finally:
+        STRATEGIES.pop("mine-restarts")
+    assert_clean_error(invoke("observe", "--env", "car", "--actor", "helper_actors:seeker", "--strategy", "mine-restarts",
+                              "--out", tmp_path / "x"), "mine-restarts")
+    assert_clean_error(invoke("run", "--env", "car", "--metric", "l3", "--out", tmp_path / "y"), "l3")

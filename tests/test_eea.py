@@ -1,4 +1,4 @@
-"""Exploration chooses informative lights; EEA returns what it promises."""
+"""EEA: observer learning learns, exploration chooses informative lights, hooks and checkpoints."""
 
 import sys
 
@@ -12,6 +12,8 @@ from robotom.errors import RobotomError
 from robotom.observer_config import ObserverConfig
 from robotom.strategies import Bank
 from robotom.placement import decode, placement_dim, random_placements
+from robotom.prediction import prediction_error
+from robotom.rollout import rollout
 from robotom.worlds import make_world
 
 
@@ -43,17 +45,6 @@ def test_random_exploration_is_the_passive_baseline():
     np.testing.assert_array_equal(u1, u2)
 
 
-def test_placements_decode_inside_the_allowed_ranges():
-    world = make_world("car-trap")
-    u = np.random.default_rng(0).normal(0.5, 2.0, (500, 4))
-    sc = decode(world, u)
-    r = np.linalg.norm(sc.lights, axis=1)
-    lo, hi = world.light_distance_range
-    assert r.min() >= lo - 1e-9 and r.max() <= hi + 1e-9
-    rt = np.linalg.norm(sc.traps, axis=1)
-    assert rt.min() >= 0.5 * world.trap_distance - 1e-9 and rt.max() <= 1.5 * world.trap_distance + 1e-9
-
-
 @pytest.mark.parametrize(
     "kw, msg",
     [
@@ -72,48 +63,6 @@ def test_bad_observer_config_fails_when_built(kw, msg):
         ObserverConfig(**kw)
 
 
-class Killed(Exception):
-    pass
-
-
-class KillAfter(Hook):
-    def after_cycle(self, observer, state):
-        if state.cycle == 2:
-            raise Killed
-
-
-def test_checkpointed_run_leaves_the_callers_generator_alone(tmp_path, learned_actor):
-    world = make_world("car")
-    actor, _ = learned_actor("car")
-    observe = lambda scene: observe_actor(world, actor, scene)
-    cfg = ObserverConfig(trajectories=4, lm_iterations=5)
-    whole = Observer(world, cfg).run(observe, np.random.default_rng(3))
-    ckpt = tmp_path / "eea.npz"
-    seen = []
-    with pytest.raises(Killed):
-        Observer(world, cfg).run(observe, np.random.default_rng(3), [Checkpoint(ckpt), KillAfter()])
-    rng = np.random.default_rng(12345)
-    before = rng.bit_generator.state
-    resumed = Observer(world, cfg).run(observe, rng, [Checkpoint(ckpt), ProgressHook(lambda p, d, t: seen.append(d))])
-    assert seen == [3, 4]  # only the missing cycles ran
-    assert rng.bit_generator.state == before  # the resumed loop drew from the checkpoint's generator
-    np.testing.assert_array_equal(resumed.models, whole.models)
-    assert resumed.cycle_best.shape == (4, 22)
-
-
-def test_checkpoint_from_another_configuration_is_refused(tmp_path, learned_actor):
-    world = make_world("epuck")
-    actor, _ = learned_actor("epuck")
-    observe = lambda scene: observe_actor(world, actor, scene)
-    ckpt = tmp_path / "eea.npz"
-    Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
-    with pytest.raises(RobotomError, match="another world or configuration"):
-        Observer(world, ObserverConfig(generations=40, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
-    ckpt.write_bytes(b"garbage")
-    with pytest.raises(RobotomError, match="unreadable"):
-        Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
-
-
 def test_heldout_hook_records_the_best_models_error_per_cycle(learned_actor):
     world = make_world("epuck")
     actor, _ = learned_actor("epuck")
@@ -122,9 +71,6 @@ def test_heldout_hook_records_the_best_models_error_per_cycle(learned_actor):
     actual = observe(held)
     cfg = ObserverConfig(trajectories=3, lm_iterations=10)
     res = Observer(world, cfg).run(observe, np.random.default_rng(2), [HeldoutHook(held, actual)])
-    from robotom.prediction import prediction_error
-    from robotom.rollout import rollout
-
     errs = [h["heldout_best"] for h in res.history]
     pred = rollout(world, res.cycle_best, res.layers, held)
     assert errs == pytest.approx([prediction_error(p, actual).mean() for p in pred], rel=1e-12)
@@ -142,9 +88,6 @@ def test_lm_strategy_identifies_a_learned_trap_sensing_actor(learned_actor):
     actual = observe(held)
     extent = np.linalg.norm(actual[..., :2], axis=-1).max(axis=1).mean()
     res = Observer(world, ObserverConfig(trajectories=8, lm_iterations=30)).run(observe, np.random.default_rng(2))
-    from robotom.prediction import prediction_error
-    from robotom.rollout import rollout
-
     err = prediction_error(rollout(world, res.models[:1], res.layers, held)[0], actual).mean()
     assert err < 0.02 * extent
     assert res.members.size >= 2  # genuinely different models, each fitting the bank
@@ -159,3 +102,21 @@ def test_cmaes_strategy_without_pycma_says_how_to_install_it(monkeypatch):
 
     r = CliRunner().invoke(main, ["observe", "--env", "car", "--actor", "helper_actors:seeker", "--strategy", "cmaes", "--out", "x"])
     assert r.exit_code == 2 and "pip install 'robotom[cma]'" in r.output and "Traceback" not in r.output
+
+
+def test_observer_learning_reduces_trajectory_error(learned_actor):
+    world = make_world("car")
+    actor, _ = learned_actor("car", 1)
+    observe = lambda scene: observe_actor(world, actor, scene)
+    held = decode(world, random_placements(world, 10, np.random.default_rng(2)))
+    actual = observe(held)
+    obs = Observer(world, ObserverConfig(generations=600, trajectories=4))
+    res = obs.run(observe, np.random.default_rng(3), [HeldoutHook(held, actual)])
+    assert len(res.trajectories) == 4 and res.models.shape == (5, 22)
+    assert res.trace[-1] < 0.5 * res.trace[0]
+    rng = np.random.default_rng(3)
+    initial = np.concatenate([obs.strategy.candidates(obs.init_island(rng))[0] for _ in range(20)])
+    before = prediction_error(rollout(world, initial, obs.layers, held), actual).mean(axis=1).min()
+    after = prediction_error(rollout(world, res.models[:1], obs.layers, held)[0], actual).mean()
+    assert after < before
+    assert res.history[-1]["heldout_best"] == pytest.approx(after)

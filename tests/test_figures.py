@@ -12,12 +12,16 @@ from pngcheck import check_png
 from robotom import placement, runfolder
 from robotom.actor_learning import ActorConfig, learn_actor
 from robotom.actors import observe_actor
-from robotom.eea import Observer, ObserverConfig
+from robotom.eea import HeldoutHook, Observer
+from robotom.observer_config import ObserverConfig
 from robotom.errors import RobotomError
 from robotom.exploitation import STRATEGIES, ExploitConfig, exploit
 from robotom.figures import FIGURE_FILES, RunData, load_run, make_figures
 from robotom.figures.common import DPI, PANEL
 from robotom.worlds import make_world
+
+#: whole reproductions and real runs: left out by `pytest -m "not slow"`
+pytestmark = pytest.mark.slow
 
 WORLDS = ("car", "epuck")
 SEEDS = (0, 1)
@@ -32,9 +36,9 @@ def write_run(run_dir, env, seed):
     held_actual = observe_actor(world, ctrl, held_scene)
     observe = lambda s: observe_actor(world, ctrl, s)
     config = ObserverConfig(generations=40, trajectories=3)
-    res = Observer(world, config).run(observe, rng, heldout=(held_scene, held_actual))
+    res = Observer(world, config).run(observe, rng, [HeldoutHook(held_scene, held_actual)])
     rnd = Observer(world, ObserverConfig(generations=40, trajectories=3, exploration="random")).run(
-        observe, rng, heldout=(held_scene, held_actual)
+        observe, rng, [HeldoutHook(held_scene, held_actual)]
     )
     ex = exploit(world, observe, res.ensemble, res.layers, ExploitConfig(n_traps=12, n_candidates=24))
     arrays = runfolder.run_data_arrays(ctrl, res, ex, rnd)

@@ -10,9 +10,13 @@ import time
 import pytest
 from click.testing import CliRunner
 
+from pngcheck import check_png
 from robotom import reproduce as rp
 from robotom.errors import RobotomError
 from robotom.cli import main
+
+#: whole reproductions and real runs: left out by `pytest -m "not slow"`
+pytestmark = pytest.mark.slow
 
 FILES = ["runs/car/run_01/report.json", "runs/epuck/run_00/data.npz", "table3.json", "table3.csv", "active_vs_passive.json"]
 
@@ -50,8 +54,9 @@ def test_figures_are_written(smoke):
     names = sorted(os.path.basename(p) for p in result["figures"])
     for fig in ("fig7", "fig8", "fig9", "fig11", "fig12", "fig_eea_vs_random"):
         assert any(n.startswith(fig) for n in names), names
+    assert len(names) == 6
     for p in result["figures"]:
-        assert open(p, "rb").read(4) == b"\x89PNG"
+        check_png(p)
 
 
 def test_results_do_not_depend_on_the_number_of_workers(smoke, tmp_path):

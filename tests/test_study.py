@@ -13,6 +13,7 @@ from robotom.config import scale_config
 from robotom.worlds import make_world
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(ACTORS))
 def test_observer_models_hand_written_actors(name):
     env = ACTORS[name]
@@ -29,6 +30,7 @@ def test_observer_models_hand_written_actors(name):
         assert held["tom_single"]["mean"] < 0.5 * held["straight_line"]["mean"]
 
 
+@pytest.mark.slow
 def test_study_command_reports_success_rates(tmp_path):
     r = CliRunner().invoke(
         main,

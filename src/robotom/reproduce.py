@@ -9,8 +9,9 @@ does not depend on the order, the number of workers or the executor.
 
 Output under ``DIR``:
 
-* ``runs/ENV/run_RR/report.json`` and ``data.npz``: one finished run
-  (written atomically, the report last); a run with a report is skipped
+* ``runs/ENV/run_RR/``: one finished run folder in the format of
+  :mod:`robotom.runfolder` (``report.json``, ``data.npz``, ``actor.json``,
+  ``models/``; written atomically, the report last); a run with a report is skipped
   when ``reproduce`` is pointed at the same ``DIR`` again. While a run is
   going, its EEA checkpoints after every cycle (``eea.ckpt.npz``,
   ``random.ckpt.npz``) so a killed run resumes from its last cycle;
@@ -37,10 +38,9 @@ import numpy as np
 from . import runfolder
 from .config import configure, scale_config
 from .errors import RobotomError
+from .exploitation import STRATEGIES as STRATEGY_KEYS  # the exploitation strategies' keys
 from .io import atomic_write_json, atomic_write_text, to_json
 from .progress import Progress
-
-STRATEGY_KEYS = ("straight_line", "tom_single", "tom_ensemble")
 
 #: Table 3 of the paper: mean exploitation error +- standard error, 5 runs.
 PAPER_TABLE3: dict[str, dict[str, Any]] = {

@@ -13,10 +13,16 @@ from .common import PALETTE, PANEL, _band, _new_figure, _ordered
 def _budget_unit(run: RunData) -> str:
     """What one round of the run's observer is called on Figure 8's x axis.
 
-    "iteration" (LM) or "generation" (ES, CMA-ES), seen from the key its
-    history carries. (Once strategies name their own unit, this is the one
-    place to ask the strategy in ``run.report["config"]["observer"]``.)
+    The strategy named in the run's configuration says
+    (:attr:`robotom.strategies.Strategy.budget_unit`: "iteration" for LM,
+    "generation" for the ES strategies); a run of a strategy not registered
+    in this process is read from the key its history carries.
     """
+    from ..strategies import STRATEGIES
+
+    name = run.report.get("config", {}).get("observer", {}).get("strategy")
+    if isinstance(name, str) and name in STRATEGIES:
+        return STRATEGIES[name].budget_unit
     return "iteration" if run.history and "iteration" in run.history[0] else "generation"
 
 

@@ -1,0 +1,68 @@
+"""EEA checkpoints: resume exactly, never touch the caller's generator, refuse what does not fit."""
+
+import numpy as np
+import pytest
+
+from robotom.actors import observe_actor
+from robotom.checkpoint import Checkpoint, generator_from_dict, generator_to_dict
+from robotom.eea import Hook, Observer, ProgressHook
+from robotom.errors import RobotomError
+from robotom.observer_config import ObserverConfig
+from robotom.worlds import make_world
+
+
+def test_a_generator_round_trips_with_its_spawn_counter():
+    import json
+
+    rng = np.random.default_rng(np.random.SeedSequence(5, spawn_key=(2, 9)))
+    rng.random(3)
+    rng.spawn(2)
+    back = generator_from_dict(json.loads(json.dumps(generator_to_dict(rng))))
+    assert back is not rng
+    assert back.random() == rng.random()
+    # Children spawned after the round trip are the same children.
+    assert back.spawn(1)[0].random() == rng.spawn(1)[0].random()
+
+
+class Killed(Exception):
+    pass
+
+
+class KillAfter(Hook):
+    def after_cycle(self, observer, state):
+        if state.cycle == 2:
+            raise Killed
+
+
+def test_checkpointed_run_leaves_the_callers_generator_alone(tmp_path, learned_actor):
+    world = make_world("car")
+    actor, _ = learned_actor("car")
+    observe = lambda scene: observe_actor(world, actor, scene)
+    cfg = ObserverConfig(trajectories=4, lm_iterations=5)
+    whole = Observer(world, cfg).run(observe, np.random.default_rng(3))
+    ckpt = tmp_path / "eea.npz"
+    seen = []
+    with pytest.raises(Killed):
+        Observer(world, cfg).run(observe, np.random.default_rng(3), [Checkpoint(ckpt), KillAfter()])
+    rng = np.random.default_rng(12345)
+    before = rng.bit_generator.state
+    resumed = Observer(world, cfg).run(observe, rng, [Checkpoint(ckpt), ProgressHook(lambda p, d, t: seen.append(d))])
+    assert seen == [3, 4]  # only the missing cycles ran
+    assert rng.bit_generator.state == before  # the resumed loop drew from the checkpoint's generator
+    np.testing.assert_array_equal(resumed.models, whole.models)
+    assert resumed.cycle_best.shape == (4, 22)
+
+
+def test_checkpoint_from_another_configuration_is_refused(tmp_path, learned_actor):
+    world = make_world("epuck")
+    actor, _ = learned_actor("epuck")
+    observe = lambda scene: observe_actor(world, actor, scene)
+    ckpt = tmp_path / "eea.npz"
+    Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
+    with pytest.raises(RobotomError, match="another world or configuration"):
+        Observer(world, ObserverConfig(generations=40, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
+    ckpt.write_bytes(b"garbage")
+    with pytest.raises(RobotomError, match="unreadable"):
+        Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
+
+

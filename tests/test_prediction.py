@@ -1,0 +1,54 @@
+"""Predictions, the ensemble's mean and spread, and the straight-line baseline, on hand-checked cases."""
+
+import numpy as np
+import pytest
+
+from robotom.prediction import (
+    closest_approach,
+    ensemble_mean,
+    ensemble_spread,
+    mean_step_length,
+    prediction_error,
+    straight_line,
+)
+from robotom.worlds import Scene
+
+
+def test_straight_line_walks_to_the_light_at_the_observed_pace_and_stops_there():
+    scene = Scene.make([[3.0, 4.0], [0.0, -2.0]], starts=[[0, 0, 0], [0, 1, 0]])
+    path = straight_line(scene, steps=4, step_length=2.0)
+    assert path.shape == (2, 5, 2)
+    # 5 cm away at 2 cm per step: 0, 2, 4, then at the light.
+    np.testing.assert_allclose(np.linalg.norm(path[0], axis=-1), [0, 2, 4, 5, 5])
+    np.testing.assert_allclose(path[0, -1], [3, 4])
+    # 3 cm away from (0, 1): reaches it in two steps, heading straight down.
+    np.testing.assert_allclose(path[1], [[0, 1], [0, -1], [0, -2], [0, -2], [0, -2]])
+
+
+def test_mean_step_length_and_prediction_error():
+    traj = np.zeros((1, 4, 3))
+    traj[0, :, 0] = [0, 1, 3, 6]  # steps of 1, 2, 3 cm
+    assert mean_step_length(traj) == pytest.approx(2.0)
+    pred = traj.copy()
+    pred[0, 1:, 1] = [3.0, 4.0, 5.0]  # off by 3, 4, 5 cm at steps 1-3 (the start is not counted)
+    assert prediction_error(pred, traj) == pytest.approx([4.0])
+    assert prediction_error(traj, traj) == pytest.approx([0.0])
+
+
+def test_ensemble_mean_and_spread():
+    a = np.zeros((1, 3, 3))
+    b = np.zeros((1, 3, 3))
+    b[..., 1] = 2.0  # member b is 2 cm to the side all along
+    pred = np.stack([a, b])  # (M=2, K=1, T+1=3, 3)
+    np.testing.assert_allclose(ensemble_mean(pred)[0, :, 1], 1.0)
+    # Each member is 1 cm from the mean at every step.
+    assert ensemble_spread(pred) == pytest.approx([1.0])
+    assert ensemble_spread(np.stack([a, a])) == pytest.approx([0.0])
+
+
+def test_closest_approach():
+    traj = np.array([[[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 0, 0], [0, 1, 0], [0, 5, 0]]], dtype=float)
+    points = np.array([[1.0, 2.0], [3.0, 5.0]])
+    assert closest_approach(traj, points) == pytest.approx([2.0, 3.0])
+    # Batched over models: one more leading axis.
+    assert closest_approach(np.stack([traj, traj]), points).shape == (2, 2)
