@@ -10,7 +10,6 @@ import pytest
 from pngcheck import check_png
 
 from robotom import placement, runfolder
-from robotom.actor_learning import ActorConfig, learn_actor
 from robotom.actors import observe_actor
 from robotom.eea import HeldoutHook, Observer
 from robotom.observer_config import ObserverConfig
@@ -27,10 +26,10 @@ WORLDS = ("car", "epuck")
 SEEDS = (0, 1)
 
 
-def write_run(run_dir, env, seed):
+def write_run(run_dir, env, seed, learned_actor):
     """One run: actor, EEA and random observers, exploitation; saved by the run folder's writer."""
     world = make_world(env)
-    ctrl, _ = learn_actor(world, np.random.default_rng(seed), ActorConfig())
+    ctrl, _ = learned_actor(env, seed)
     rng = np.random.default_rng(100 + seed)
     held_scene = placement.decode(world, placement.random_placements(world, 5, rng))
     held_actual = observe_actor(world, ctrl, held_scene)
@@ -63,13 +62,13 @@ def one_thread():
 
 
 @pytest.fixture(scope="module")
-def saved(tmp_path_factory, one_thread):
+def saved(tmp_path_factory, one_thread, learned_actor):
     root = tmp_path_factory.mktemp("runs")
     arrays, runs = {}, {}
     for env in WORLDS:
         for seed in SEEDS:
             d = root / f"{env}-{seed}"
-            arrays[d] = write_run(d, env, seed)
+            arrays[d] = write_run(d, env, seed, learned_actor)
             runs.setdefault(env, []).append(load_run(d))
     return root, arrays, runs
 
