@@ -90,16 +90,19 @@ def test_a_run_killed_part_way_resumes_to_the_same_result(tmp_path):
     cmd = [sys.executable, "-m", "robotom.cli", "reproduce", "--scale", "quick", "--strategy", "paper", "--runs", "1",
            "--envs", "car", "--workers", "1"]
     proc = subprocess.Popen(cmd + ["--out", str(tmp_path / "killed")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    ckpt = tmp_path / "killed/runs/car/run_00/eea.ckpt.npz"
+    # The work goes on beside DIR; DIR appears only when complete.
+    ckpt = tmp_path / ".killed.partial/checkpoints/car/run_00/eea.ckpt.npz"
     deadline = time.monotonic() + 120
     while not ckpt.exists() and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert ckpt.exists(), "no checkpoint appeared before the kill"
-    assert not (tmp_path / "killed/runs/car/run_00/report.json").exists()
+    assert not (tmp_path / "killed").exists()
+    assert not (tmp_path / ".killed.partial/runs/car/run_00/report.json").exists()
     subprocess.run(cmd + ["--out", str(tmp_path / "killed")], check=True, capture_output=True)
-    assert not ckpt.exists()  # cleaned up once the run finished
+    assert not ckpt.exists() and not (tmp_path / ".killed.partial").exists()  # cleaned up once finished
+    assert not (tmp_path / "killed" / "checkpoints").exists()
     subprocess.run(cmd + ["--out", str(tmp_path / "whole")], check=True, capture_output=True)
     for f in ("runs/car/run_00/report.json", "runs/car/run_00/data.npz", "table3.json"):
         assert (tmp_path / "killed" / f).read_bytes() == (tmp_path / "whole" / f).read_bytes(), f
@@ -134,3 +137,46 @@ def test_reproduce_bad_options(args, fragment, tmp_path):
     r = CliRunner().invoke(main, ["reproduce", "--out", str(tmp_path / "o"), "--scale", "smoke", *args])
     assert r.exit_code == 2 and fragment in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def _session_processes(sid):
+    """Pids of live processes in session ``sid`` (Linux /proc)."""
+    pids = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z" and int(fields[3]) == sid:  # state, ppid, pgrp, session
+            pids.append(int(d))
+    return pids
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc to find orphans")
+@pytest.mark.parametrize("how, status, word", [("ctrl-c", 130, "interrupted"), ("sigterm", 143, "terminated")])
+@pytest.mark.parametrize("delay", [0.1, 0.6, 2.5])
+def test_interrupting_reproduce_ends_every_worker_cleanly_and_a_rerun_resumes(tmp_path, how, status, word, delay):
+    cmd = [sys.executable, "-m", "robotom", "reproduce", "--scale", "smoke", "--runs", "2", "--envs", "car,epuck",
+           "--workers", "2", "--out", str(tmp_path / "out")]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(delay)  # 0.1 s: Python still importing; 0.6 s: workers starting; 2.5 s: runs under way
+    if how == "ctrl-c":
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal does: the whole process group
+    else:
+        proc.send_signal(signal.SIGTERM)  # as a job scheduler does: the main process only
+    out, err = proc.communicate(timeout=60)
+    deadline = time.monotonic() + 10
+    while _session_processes(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _session_processes(proc.pid) == [], "workers left running"
+    if proc.returncode == 0:  # it had finished before the signal came
+        return
+    assert proc.returncode == status, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == f"robotom: {word}", err
+    assert not (tmp_path / "out").exists()  # the old (no) result stays
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "out" / "table3.json").is_file()

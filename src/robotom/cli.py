@@ -18,25 +18,34 @@ import click
 import numpy as np
 
 from . import __version__
-from .errors import RobotomError
+from .errors import RobotomError, Terminated, on_stop_signal
 
 
 class FiniteFloat(click.ParamType):
-    """A float that must be finite (``nan`` and ``inf`` are refused)."""
+    """A float that must be finite (``nan`` and ``inf`` are refused) and, optionally, in a range."""
 
     name = "number"
+
+    def __init__(self, min: float | None = None, max: float | None = None, min_open: bool = False) -> None:
+        self.min, self.max, self.min_open = min, max, min_open
 
     def convert(self, value: Any, param: Any, ctx: Any) -> float:
         try:
             v = float(value)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             self.fail(f"{value!r} is not a number", param, ctx)
         if not math.isfinite(v):
             self.fail(f"{value!r} is not a finite number", param, ctx)
+        if self.min is not None and (v < self.min or (self.min_open and v == self.min)):
+            self.fail(f"{value!r} must be {'above' if self.min_open else 'at least'} {self.min:g}", param, ctx)
+        if self.max is not None and v > self.max:
+            self.fail(f"{value!r} must be at most {self.max:g}", param, ctx)
         return v
 
 
 FINITE = FiniteFloat()
+#: cm: how far from the origin a light, trap or start may be put (a plane of 10 km)
+COORDINATE = FiniteFloat(min=-1e6, max=1e6)
 
 
 # -- choices that come from the registries --------------------------------
@@ -110,15 +119,49 @@ def _fail(msg: str) -> None:
     sys.exit(2)
 
 
+def _quiet_unraisable() -> None:
+    """A stop signal that lands in a finaliser is not a traceback (it is re-raised at the next commit)."""
+    default = sys.unraisablehook
+    if getattr(default, "robotom", False):
+        return
+
+    def hook(unraisable: Any) -> None:
+        if not isinstance(unraisable.exc_value, (Terminated, KeyboardInterrupt)):
+            default(unraisable)
+
+    hook.robotom = True  # type: ignore[attr-defined]
+    sys.unraisablehook = hook
+
+
 class Group(click.Group):
+    """Every command: a RobotomError or OSError is one line and exit 2; Ctrl-C 130, SIGTERM 143."""
+
     def invoke(self, ctx: click.Context) -> Any:
+        import signal
+        import threading
+
+        restore: dict[int, Any] = {}
+        if threading.current_thread() is threading.main_thread():
+            restore[signal.SIGTERM] = signal.signal(signal.SIGTERM, on_stop_signal)
+            if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not where SIGINT is ignored
+                restore[signal.SIGINT] = signal.signal(signal.SIGINT, on_stop_signal)
+            _quiet_unraisable()
         try:
             return super().invoke(ctx)
         except RobotomError as exc:
             _fail(str(exc))
+        except OSError as exc:  # a file system that says no where no check could foresee it
+            where = f"{exc.filename}: " if exc.filename else ""
+            _fail(f"{where}{exc.strerror or exc}")
         except KeyboardInterrupt:
             click.echo("\nrobotom: interrupted", err=True)
             sys.exit(130)
+        except Terminated:
+            click.echo("\nrobotom: terminated", err=True)
+            sys.exit(143)
+        finally:
+            for signum, handler in restore.items():
+                signal.signal(signum, handler)
 
 
 @click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -168,7 +211,7 @@ SCALE = click.option("--scale", type=RegistryChoice(_scale_names), default="quic
 @ENV
 @SEED
 @SCALE
-@click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
+@click.option("--out", type=str, required=True, help="Output folder.")
 @STRATEGY
 @METRIC
 @EXPLORATION
@@ -177,18 +220,23 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
     from . import pipeline
     from .progress import TerminalProgress
 
+    from .outdir import Output
+
     world = _world(env)
     config = _configure(scale, env, strategy, metric=metric, exploration=exploration)
-    bar = TerminalProgress()
-    t0 = time.monotonic()
-    try:
-        outcome = pipeline.run(world, seed, config, bar)
-    finally:
-        bar.close()
-    outcome.report["scale"] = scale
-    pipeline.write_outcome(out, outcome, world)
+    with Output(out) as place:  # checked and locked before any work
+        bar = TerminalProgress()
+        t0 = time.monotonic()
+        try:
+            outcome = pipeline.run(world, seed, config, bar)
+        finally:
+            bar.close()
+        outcome.report["scale"] = scale
+        staged = place.stage()
+        pipeline.write_outcome(staged, outcome, world)
+        place.commit(staged)
     _summary(outcome.report, time.monotonic() - t0)
-    click.echo(f"wrote {out}/report.json, {out}/actor.json, {out}/models/", err=True)
+    click.echo(f"wrote {place.path}/report.json, actor.json, models/", err=True)
 
 
 @main.command()
@@ -199,7 +247,7 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @ITERATIONS
 @SCALE
 @SEED
-@click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder.")
+@click.option("--out", type=str, required=True, help="Output folder.")
 @STRATEGY
 @METRIC
 @EXPLORATION
@@ -209,32 +257,37 @@ def observe(env: str, actor_spec: str, trajectories: int | None, generations: in
     from .actors import load_actor
     from .progress import TerminalProgress
 
+    from .outdir import Output
+
     world = _world(env)
-    actor = load_actor(actor_spec, world)
     config = _configure(
         scale, env, strategy, trajectories=trajectories, generations=generations, metric=metric,
         exploration=exploration, lm_iterations=iterations,
     )
-    bar = TerminalProgress()
-    t0 = time.monotonic()
-    try:
-        outcome = pipeline.observe(world, actor, seed, config, bar)
-    finally:
-        bar.close()
-    outcome.report["scale"] = scale
-    outcome.report["actor"]["spec"] = actor_spec
-    pipeline.write_outcome(out, outcome, world)
+    with Output(out) as place:  # checked and locked before any work
+        actor = load_actor(actor_spec, world)
+        bar = TerminalProgress()
+        t0 = time.monotonic()
+        try:
+            outcome = pipeline.observe(world, actor, seed, config, bar)
+        finally:
+            bar.close()
+        outcome.report["scale"] = scale
+        outcome.report["actor"]["spec"] = actor_spec
+        staged = place.stage()
+        pipeline.write_outcome(staged, outcome, world)
+        place.commit(staged)
     _summary(outcome.report, time.monotonic() - t0)
-    click.echo(f"wrote {out}/report.json, {out}/models/", err=True)
+    click.echo(f"wrote {place.path}/report.json, models/", err=True)
 
 
 @main.command()
 @ENV
 @click.option("--controller", "spec", required=True, metavar="SPEC", help="A controller file or a Python callable MODULE:NAME.")
-@click.option("--light", nargs=2, type=FINITE, required=True, metavar="X Y", help="Light position (cm).")
-@click.option("--start", nargs=3, type=FINITE, default=(0.0, 0.0, 0.0), metavar="X Y HEADING", help="Start pose (cm, cm, rad). [default: 0 0 0]")
+@click.option("--light", nargs=2, type=COORDINATE, required=True, metavar="X Y", help="Light position (cm, within 1e6 of the origin).")
+@click.option("--start", nargs=3, type=COORDINATE, default=(0.0, 0.0, 0.0), metavar="X Y HEADING", help="Start pose (cm, cm, rad; within 1e6). [default: 0 0 0]")
 @click.option("--steps", type=click.IntRange(min=1, max=1_000_000), default=None, help="Steps. [default: the world's]")
-@click.option("--trap", nargs=2, type=FINITE, default=None, metavar="X Y", help="Trap position (cm), felt by trap sensors.")
+@click.option("--trap", nargs=2, type=COORDINATE, default=None, metavar="X Y", help="Trap position (cm, within 1e6), felt by trap sensors.")
 def simulate(env: str, spec: str, light: tuple[float, float], start: tuple[float, float, float], steps: int | None, trap: tuple[float, float] | None) -> None:
     """Print one trajectory as CSV: t (s), x, y (cm), heading (rad)."""
     from .actors import load_actor, observe_actor
@@ -273,12 +326,12 @@ def _choices(source: Callable[[], Sequence[str]]):
 @click.option("--metric", default=None, callback=_choices(_metric_names), help="Comma-separated trajectory distances to compare.")
 @click.option("--exploration", default=None, callback=_choices(_exploration_names), help="Comma-separated: eea, random.")
 @click.option("--actor", "actor_spec", default=None, metavar="SPEC", help="A fixed actor (file or MODULE:NAME). [default: each seed's learned actor, as `run` makes it]")
-@click.option("--threshold", type=click.FloatRange(min=0, min_open=True), default=0.1, show_default=True, help="Success: best model's held-out error at most this fraction of the actor's path extent.")
+@click.option("--threshold", type=FiniteFloat(min=0, min_open=True), default=0.1, show_default=True, help="Success: best model's held-out error at most this fraction of the actor's path extent.")
 @click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end.")
 @click.option("--generations", type=click.IntRange(min=1), default=None, help="ES strategies: estimation generations in all.")
 @ITERATIONS
 @SCALE
-@click.option("--out", type=click.Path(file_okay=False), default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
+@click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
 def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, threshold, trajectories, generations, iterations, scale, out) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
@@ -286,31 +339,40 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, thres
     from .io import atomic_write_json, atomic_write_text
     from .progress import TerminalProgress
 
+    import contextlib
+
+    from .outdir import Output
+
     world = _world(env)
-    actor = load_actor(actor_spec, world) if actor_spec else None
     config = _configure(scale, env, trajectories=trajectories, generations=generations, lm_iterations=iterations)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration])
-    bar = TerminalProgress()
-    try:
-        rows = st.study(world, list(range(seeds)), config, variant_list, actor, threshold, bar)
-    finally:
-        bar.close()
-    summary = st.summarise(rows)
-    curves = st.by_trajectories(rows)
-    table = st.markdown_table(summary, env + (f" ({actor_spec})" if actor_spec else ""))
-    table += "\n\nHeld-out error of the best model (cm), median (quartiles) over seeds, against trajectories in the bank:\n\n"
-    table += st.trajectories_table(curves)
-    if out:
-        from pathlib import Path
-
-        atomic_write_json(Path(out) / "study.json", {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(), "summary": summary, "by_trajectories": curves, "rows": rows})
-        atomic_write_text(Path(out) / "study.md", table + "\n")
+    with Output(out) if out is not None else contextlib.nullcontext() as place:  # checked and locked before any work
+        actor = load_actor(actor_spec, world) if actor_spec else None
+        bar = TerminalProgress()
+        try:
+            rows = st.study(world, list(range(seeds)), config, variant_list, actor, threshold, bar)
+        finally:
+            bar.close()
+        timings = st.timings(rows)  # seconds: not part of the (reproducible) result files
+        rows = [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+        summary = st.summarise(rows)
+        curves = st.by_trajectories(rows)
+        table = st.markdown_table(summary, env + (f" ({actor_spec})" if actor_spec else ""))
+        table += "\n\nHeld-out error of the best model (cm), median (quartiles) over seeds, against trajectories in the bank:\n\n"
+        table += st.trajectories_table(curves)
+        if place is not None:
+            staged = place.stage()
+            atomic_write_json(staged / "study.json", {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(), "summary": summary, "by_trajectories": curves, "rows": rows})
+            atomic_write_text(staged / "study.md", table + "\n")
+            atomic_write_json(staged / "timings.json", timings)
+            place.commit(staged)
     click.echo(table)
+    click.echo("\n".join(f"{label}: {sec:.1f} s of observer per run" for label, sec in timings.items()), err=True)
 
 
 @main.command()
-@click.option("--out", type=click.Path(file_okay=False), required=True, help="Output folder; an existing one is resumed.")
+@click.option("--out", type=str, required=True, help="Output folder; an existing one is resumed.")
 @SCALE
 @click.option("--runs", type=click.IntRange(min=1, max=1000), default=5, show_default=True, help="Runs per world (the paper: 5).")
 @click.option("--envs", default="car,car-trap,epuck", show_default=True, help="Comma-separated worlds.")

@@ -16,3 +16,35 @@ class RobotomError(Exception):
 
 class ActorError(RobotomError):
     """An actor (a controller file or a ``MODULE:NAME`` callable) misbehaved."""
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised where the process is so that everything unwinds (workers, staging folders).
+
+    Not an ``Exception``: like ``KeyboardInterrupt`` it passes through
+    ``except Exception``. :func:`on_sigterm` also records the signal, and
+    :func:`check_terminated` raises it again at the points that must not be
+    passed once the process was told to stop (committing a result), in case
+    the first raise landed where Python swallows exceptions (a finaliser).
+    """
+
+
+_stopped: list[int] = []  #: the stop signals that have come
+
+
+def on_stop_signal(signum: int, frame: object) -> None:
+    """Handler for SIGINT (KeyboardInterrupt) and SIGTERM (:class:`Terminated`), installed by the command line."""
+    import signal
+
+    _stopped.append(signum)
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise Terminated
+
+
+def check_terminated() -> None:
+    """Raise the stop (KeyboardInterrupt or :class:`Terminated`) if a stop signal has come."""
+    import signal
+
+    if _stopped:
+        raise KeyboardInterrupt if _stopped[0] == signal.SIGINT else Terminated

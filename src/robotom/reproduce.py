@@ -11,10 +11,8 @@ Output under ``DIR``:
 
 * ``runs/ENV/run_RR/``: one finished run folder in the format of
   :mod:`robotom.runfolder` (``report.json``, ``data.npz``, ``actor.json``,
-  ``models/``; written atomically, the report last); a run with a report is skipped
-  when ``reproduce`` is pointed at the same ``DIR`` again. While a run is
-  going, its EEA checkpoints after every cycle (``eea.ckpt.npz``,
-  ``random.ckpt.npz``) so a killed run resumes from its last cycle;
+  ``models/``); it appears complete or not at all, and a finished run is
+  skipped when ``reproduce`` is pointed at the same ``DIR`` again;
 * ``table3.md``, ``table3.csv``, ``table3.json``: Table 3, ours beside the
   paper's;
 * ``active_vs_passive.json`` and ``.md``: held-out error against the number
@@ -22,12 +20,22 @@ Output under ``DIR``:
   the same error;
 * ``figures/*.png``: the counterparts of Figures 7, 8, 9, 11, 12 and the
   EEA-versus-random curves (:mod:`robotom.figures`).
+
+``DIR`` is a transaction (:mod:`robotom.outdir`): until everything is done
+it keeps its previous complete result (or does not exist), and the work
+goes on in ``.DIR.partial`` beside it: the finished runs, and the EEA
+checkpoints of the runs under way (``checkpoints/ENV/run_RR/``, written
+after every cycle), so that a killed ``reproduce`` resumes where it was.
+At the end the complete result is swapped into ``DIR`` in one step. A
+second ``reproduce`` on the same ``DIR`` is refused while one is running;
+Ctrl-C and SIGTERM end the workers too.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,6 +75,11 @@ class Task:
     def run_dir(self) -> Path:
         return Path(self.out) / "runs" / self.env / f"run_{self.run:02d}"
 
+    @property
+    def checkpoint_dir(self) -> Path:
+        """Where the run's EEA checkpoints live while it is going (removed when it is finished)."""
+        return Path(self.out) / "checkpoints" / self.env / f"run_{self.run:02d}"
+
     def seed(self) -> np.random.SeedSequence:
         return np.random.SeedSequence(self.root_seed, spawn_key=(zlib.crc32(self.env.encode()), self.run))
 
@@ -75,7 +88,7 @@ def _config(task: Task):
     return configure(scale_config(task.scale, task.env), task.strategy, metric=task.metric)
 
 
-def check_finished(task: Task) -> None:
+def check_finished(task: Task, where: str | Path | None = None) -> None:
     """Refuse a finished run in ``DIR`` that another configuration or seed made.
 
     Resuming skips finished runs, so a run left by ``reproduce`` with
@@ -92,14 +105,26 @@ def check_finished(task: Task) -> None:
     want = json.loads(to_json(_config(task).to_dict()))
     seed = {"entropy": task.root_seed, "spawn_key": list(task.seed().spawn_key)}
     if report.get("config") != want or report.get("seed") != seed:
+        name = f"runs/{task.env}/{task.run_dir.name}"
+        place = f"{where}/{name}" if where is not None else str(task.run_dir)
         raise RobotomError(
-            f"{task.run_dir} was made with another scale, strategy, metric or seed; "
-            "use another --out, or delete it to redo that run"
+            f"{place} was made with another scale, strategy, metric or seed; "
+            f"use another --out, or delete {where if where is not None else 'it'} to redo"
+            + (f" (and {Path(task.out)})" if where is not None else "")
         )
 
 
 def run_task(task: Task) -> dict[str, Any]:
-    """Do one run (or load it, if finished); returns its report."""
+    """Do one run (or load it, if finished); returns its report.
+
+    The run folder appears complete or not at all: it is written into a
+    staging folder beside it and renamed into place. While the run is
+    going its EEA checkpoints (``eea.ckpt.npz``, ``random.ckpt.npz``) are
+    under ``checkpoints/`` so that a killed run resumes from its last cycle.
+    """
+    import shutil
+    import tempfile
+
     from . import pipeline
     from .worlds import make_world
 
@@ -108,8 +133,8 @@ def run_task(task: Task) -> dict[str, Any]:
         return json.loads(report_path.read_text())
     world = make_world(task.env)
     config = _config(task)
-    task.run_dir.mkdir(parents=True, exist_ok=True)
-    eea_ckpt, random_ckpt = task.run_dir / "eea.ckpt.npz", task.run_dir / "random.ckpt.npz"
+    task.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    eea_ckpt, random_ckpt = task.checkpoint_dir / "eea.ckpt.npz", task.checkpoint_dir / "random.ckpt.npz"
     outcome = pipeline.run(world, task.seed(), config, checkpoint=eea_ckpt)
     passive_config = configure(config, exploration="random")
     passive = pipeline.observe(world, outcome.actor, task.seed(), passive_config, checkpoint=random_ckpt)
@@ -117,18 +142,76 @@ def run_task(task: Task) -> dict[str, Any]:
     report["run"] = task.run
     report["random"] = {"history": passive.report["history"], "heldout": passive.report["heldout"]}
     data = runfolder.run_data_arrays(outcome.actor, outcome.eea, outcome.exploitation, passive.eea)
-    runfolder.write_run(task.run_dir, report, outcome.eea.controllers(world.name), outcome.actor, data)
-    for p in (eea_ckpt, random_ckpt):
-        p.unlink(missing_ok=True)
+    parent = task.run_dir.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    prefix = f".{task.run_dir.name}.staging-"
+    for stale in parent.glob(prefix + "*"):  # left by a run killed while saving
+        shutil.rmtree(stale, ignore_errors=True)
+    staging = Path(tempfile.mkdtemp(dir=parent, prefix=prefix))
+    try:
+        os.chmod(staging, 0o755)
+        runfolder.write_run(staging, report, outcome.eea.controllers(world.name), outcome.actor, data)
+        if task.run_dir.exists():  # an unfinished folder (no report): a user's partial deletion
+            shutil.rmtree(task.run_dir)
+        os.rename(staging, task.run_dir)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    shutil.rmtree(task.checkpoint_dir, ignore_errors=True)
     return json.loads(report_path.read_text())
 
 
 # -- executors -------------------------------------------------------------
 def _init_worker() -> None:
-    # One process per core: keep each worker's Numba kernels on one thread.
+    """Set up a worker process: one Numba thread, and no life of its own.
+
+    Ctrl-C reaches every process of the terminal's group: the workers
+    ignore it and the main process ends them (no tracebacks from workers).
+    On Linux a worker also dies with its parent, whatever killed the parent.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent()
     import numba
 
-    numba.set_num_threads(1)
+    numba.set_num_threads(1)  # one process per core
+
+
+def _die_with_parent() -> None:
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+        if os.getppid() == 1:  # the parent died before prctl took effect
+            os._exit(1)
+    except (OSError, AttributeError):  # not Linux: Ctrl-C and SIGTERM still end the workers
+        pass
+
+
+class _IgnoreInterrupts:
+    """Ctrl-C ignored while worker processes start, so that they start ignoring it.
+
+    Ignored signals stay ignored across ``exec``: a worker being spawned
+    when Ctrl-C comes does not print a traceback of its own.
+    """
+
+    def __enter__(self) -> None:
+        import signal
+        import threading
+
+        self.old = None
+        if threading.current_thread() is threading.main_thread():
+            self.old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def __exit__(self, *exc: Any) -> None:
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGINT, self.old)
 
 
 def _expected_cost(task: Task) -> float:
@@ -159,12 +242,21 @@ def execute_local(tasks: Sequence[Task], workers: int, progress: Progress | None
     ctx = mp.get_context("spawn")
     # The longest runs first, so that no worker is left alone with one at the end.
     order = sorted(range(len(tasks)), key=lambda i: -_expected_cost(tasks[i]))
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
-        futures = {pool.submit(run_task, tasks[i]): i for i in order}
+    pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=_init_worker)
+    try:
+        with _IgnoreInterrupts():
+            futures = {pool.submit(run_task, tasks[i]): i for i in order}
         for done, fut in enumerate(cf.as_completed(futures), start=1):
             results[futures[fut]] = fut.result()
             if progress is not None:
                 progress("runs", done, len(tasks))
+    except BaseException:
+        # Interrupted, terminated or failed: end every worker now, not after its run.
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.kill()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
     return results  # type: ignore[return-value]
 
 
@@ -200,11 +292,19 @@ def execute_ray(tasks: Sequence[Task], workers: int, address: str | None, progre
         pending = list(refs)
         if progress is not None:
             progress("runs", 0, len(tasks))
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            results[index[ready[0]]] = ray.get(ready[0])
-            if progress is not None:
-                progress("runs", len(tasks) - len(pending), len(tasks))
+        try:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                results[index[ready[0]]] = ray.get(ready[0])
+                if progress is not None:
+                    progress("runs", len(tasks) - len(pending), len(tasks))
+        except BaseException:
+            for ref in pending:  # on a cluster that outlives us: stop our tasks there too
+                try:
+                    ray.cancel(ref, force=True)
+                except Exception:
+                    pass
+            raise
         return results  # type: ignore[return-value]
     finally:
         if started:
@@ -320,6 +420,18 @@ def active_vs_passive_markdown(a: dict[str, Any]) -> str:
 
 
 # -- the command -----------------------------------------------------------
+def _remove_empty(folder: Path) -> None:
+    """Remove ``folder`` if it holds nothing but empty folders (every run finished)."""
+    if not folder.is_dir():
+        return
+    for d, _, files in os.walk(folder):
+        if files:
+            return
+    import shutil
+
+    shutil.rmtree(folder, ignore_errors=True)
+
+
 def reproduce(
     out: str | Path,
     envs: Sequence[str],
@@ -341,31 +453,37 @@ def reproduce(
         make_world(env)  # unknown names fail before any work
     if runs < 1:
         raise RobotomError("--runs must be at least 1")
-    out = Path(out)
-    tasks = [Task(str(out), env, r, seed, scale, strategy, metric) for env in envs for r in range(runs)]
-    _config(tasks[0])  # a bad strategy or metric fails before any work
-    for t in tasks:  # and so does a DIR that holds another configuration's runs
-        check_finished(t)
-    if executor == "ray":
-        results = execute_ray(tasks, workers, address, progress)
-    elif executor == "local":
-        results = execute_local(tasks, workers, progress)
-    else:
-        raise RobotomError(f"unknown executor {executor!r} (known: local, ray)")
-    reports: dict[str, list[dict[str, Any]]] = {env: [] for env in envs}
-    for t, r in zip(tasks, results):
-        reports[t.env].append(r)
-    t3 = table3(reports)
-    atomic_write_json(out / "table3.json", t3)
-    atomic_write_text(out / "table3.md", table3_markdown(t3) + "\n")
-    atomic_write_text(out / "table3.csv", table3_csv(t3))
-    avp = active_vs_passive(reports)
-    atomic_write_json(out / "active_vs_passive.json", avp)
-    atomic_write_text(out / "active_vs_passive.md", active_vs_passive_markdown(avp) + "\n")
-    paths: list[str] = []
-    if figures:
-        from .figures import make_figures
+    from .outdir import Output
 
-        data = {env: [runfolder.load_run(t.run_dir) for t in tasks if t.env == env] for env in envs}
-        paths = [str(p) for p in make_figures(data, out / "figures")]
+    if executor not in ("local", "ray"):
+        raise RobotomError(f"unknown executor {executor!r} (known: local, ray)")
+    with Output(out) as place:
+        work = place.work_folder()  # finished runs and checkpoints: survives a kill, so a rerun resumes
+        tasks = [Task(str(work), env, r, seed, scale, strategy, metric) for env in envs for r in range(runs)]
+        _config(tasks[0])  # a bad strategy or metric fails before any work
+        for t in tasks:  # and so does a DIR that holds another configuration's runs
+            check_finished(t, place.path)
+        if executor == "ray":
+            results = execute_ray(tasks, workers, address, progress)
+        else:
+            results = execute_local(tasks, workers, progress)
+        reports: dict[str, list[dict[str, Any]]] = {env: [] for env in envs}
+        for t, r in zip(tasks, results):
+            reports[t.env].append(r)
+        t3 = table3(reports)
+        atomic_write_json(work / "table3.json", t3)
+        atomic_write_text(work / "table3.md", table3_markdown(t3) + "\n")
+        atomic_write_text(work / "table3.csv", table3_csv(t3))
+        avp = active_vs_passive(reports)
+        atomic_write_json(work / "active_vs_passive.json", avp)
+        atomic_write_text(work / "active_vs_passive.md", active_vs_passive_markdown(avp) + "\n")
+        paths: list[str] = []
+        if figures:
+            from .figures import make_figures
+
+            data = {env: [runfolder.load_run(t.run_dir) for t in tasks if t.env == env] for env in envs}
+            made = make_figures(data, work / "figures")
+            paths = [str(place.path / "figures" / p.name) for p in made]
+        _remove_empty(work / "checkpoints")
+        place.commit(work)
     return {"table3": t3, "active_vs_passive": avp, "figures": paths}

@@ -11,7 +11,8 @@ records:
 * the exploitation errors of the three strategies and the ToM/SLE ratios;
 * the rank correlation between the ensemble's disagreement and its actual
   error on the held-out lights (is the confidence estimate informative?);
-* the wall time of the observer.
+* the wall time of the observer, kept out of the result files (which are
+  byte-identical for the same arguments): :func:`timings`.
 
 :func:`summarise` reduces the rows to one line per variant (success rate,
 median and worst held-out error, median ratios, mean time) and
@@ -141,9 +142,17 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                     np.mean([r["exploit_ensemble"] <= r["exploit_single"] + 1e-9 for r in rs])
                 ),
                 "confidence_spearman_median": _median([r["confidence_spearman"] for r in rs]),
-                "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
             }
         )
+    return out
+
+
+def timings(rows: list[dict[str, Any]]) -> dict[str, float]:
+    """Mean seconds of the observer per run, per variant: kept apart from the
+    result files, which are byte-identical for the same arguments."""
+    out: dict[str, float] = {}
+    for label in dict.fromkeys(r["variant"] for r in rows):
+        out[label] = float(np.mean([r["seconds"] for r in rows if r["variant"] == label]))
     return out
 
 
@@ -154,16 +163,16 @@ def markdown_table(summary: list[dict[str, Any]], env: str) -> str:
     head = (
         "| world | strategy/metric/exploration | runs | success | held-out best, median (worst) cm | "
         "ensemble cm | straight line cm | ToM/SLE single | ToM/SLE ensemble | ens. <= single (+1 mm) | "
-        "confidence rho | s/run |"
+        "confidence rho |"
     )
-    lines = [head, "|" + "---|" * 12]
+    lines = [head, "|" + "---|" * 11]
     for s in summary:
         lines.append(
             f"| {env} | {s['variant']} | {s['runs']} | {s['success_rate']:.0%} | "
             f"{f(s['heldout_best_median'])} ({f(s['heldout_best_worst'])}) | {f(s['heldout_ensemble_median'])} | "
             f"{f(s['heldout_straight_line_median'])} | {f(s['exploit_single_ratio_median'])} | "
             f"{f(s['exploit_ensemble_ratio_median'])} | {s['ensemble_not_worse']:.0%} | "
-            f"{f(s['confidence_spearman_median'])} | {s['seconds_mean']:.1f} |"
+            f"{f(s['confidence_spearman_median'])} |"
         )
     return "\n".join(lines)
 

@@ -1,0 +1,253 @@
+"""Output folders as transactions: ``--out`` holds its previous complete result or the new complete one.
+
+A command that writes a folder (``run``, ``observe``, ``study``, ``fit``)
+writes into a staging folder beside it and, only when everything is
+written, swaps the staging folder into place:
+
+* on Linux with ``renameat2(RENAME_EXCHANGE)`` the swap of the old and the
+  new folder is one atomic step; elsewhere the old folder is first renamed
+  aside (``.NAME.old``), then the new one into place, and the next command
+  on that folder repairs a swap that a kill interrupted;
+* a second writer on the same folder is refused by an exclusive lock on
+  ``.NAME.lock`` beside it (``flock``, released by the kernel when the
+  process dies, SIGKILL included);
+* the place is checked before any work starts: ``--out`` must name a
+  folder (or nothing yet) in a folder robotom can create and write in;
+* staging folders a killed process left behind are removed by the next
+  command on the same folder.
+
+``reproduce`` keeps its finished runs and checkpoints in a *work* folder
+beside ``DIR`` (``.NAME.partial``) that survives a kill, so a rerun
+resumes; its complete result (runs, tables, figures) is swapped into
+``DIR`` at the end in the same way (:meth:`Output.work_folder`).
+
+Failures while writing (a full disk, a folder made read-only) are one-line
+:class:`~robotom.errors.RobotomError`\\ s, and the previous result stays.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import errno
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from types import TracebackType
+
+from .errors import RobotomError, check_terminated
+
+try:  # POSIX advisory locks; absent on Windows
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None  # type: ignore[assignment]
+
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap the paths ``a`` and ``b``; False where the system cannot."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _why(exc: OSError) -> str:
+    return exc.strerror or type(exc).__name__
+
+
+class Output:
+    """One output folder written as a transaction; a context manager holding its lock.
+
+    ``with Output(out) as o:`` checks the place and takes the lock;
+    :meth:`stage` gives a fresh staging folder to write the whole result
+    into and :meth:`commit` swaps it into place. Leaving the block without
+    a commit (an error, an interruption) removes the staging folder and
+    leaves ``out`` as it was.
+    """
+
+    def __init__(self, out: str | os.PathLike[str], what: str = "--out") -> None:
+        text = os.fspath(out)
+        if not text.strip():
+            raise RobotomError(f"{what} is empty: name the folder to write into")
+        self.what = what
+        self.path = Path(os.path.abspath(text))
+        if self.path.parent == self.path:
+            raise RobotomError(f"{what} {text!r}: cannot write a result in place of the root folder")
+        self.parent = self.path.parent
+        self.name = self.path.name
+        self._lock_fd: int | None = None
+        self._staged: list[Path] = []
+
+    # -- names beside the folder ------------------------------------------
+    @property
+    def lock_path(self) -> Path:
+        return self.parent / f".{self.name}.lock"
+
+    @property
+    def old_path(self) -> Path:
+        return self.parent / f".{self.name}.old"
+
+    @property
+    def partial_path(self) -> Path:
+        return self.parent / f".{self.name}.partial"
+
+    def _stage_prefix(self) -> str:
+        return f".{self.name}.staging-"
+
+    # -- checks, lock, repair ------------------------------------------------
+    def check(self) -> None:
+        """The place can hold a result: a folder or nothing, in a folder that can be created and written."""
+        p = self.path
+        if p.exists() and not p.is_dir():
+            raise RobotomError(f"{self.what} {p} exists and is not a folder")
+        anc = self.parent
+        while not anc.exists():
+            anc = anc.parent
+        if not anc.is_dir():
+            raise RobotomError(f"{self.what} {p}: {anc} is not a folder")
+        try:
+            self.parent.mkdir(parents=True, exist_ok=True)
+            probe = Path(tempfile.mkdtemp(dir=self.parent, prefix=f".{self.name}.probe-"))
+            probe.rmdir()
+        except OSError as exc:
+            raise RobotomError(f"{self.what} {p}: cannot write in {self.parent} ({_why(exc)})") from None
+
+    def _lock(self) -> None:
+        try:
+            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise RobotomError(f"{self.what} {self.path}: cannot create the lock {self.lock_path} ({_why(exc)})") from None
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                raise RobotomError(
+                    f"{self.what} {self.path} is being written by another robotom process; wait for it or use another folder"
+                ) from None
+        self._lock_fd = fd
+
+    def _repair(self) -> None:
+        """Finish or undo what a killed process left: a half-done swap, staging folders."""
+        old = self.old_path
+        if old.exists():
+            if self.path.exists():
+                shutil.rmtree(old, ignore_errors=True)  # the swap finished: the old result is garbage
+            else:
+                os.rename(old, self.path)  # killed between the two renames: put the old result back
+        for stale in self.parent.glob(self._stage_prefix() + "*"):
+            shutil.rmtree(stale, ignore_errors=True)
+
+    def __enter__(self) -> "Output":
+        self.check()
+        self._lock()
+        try:
+            self._repair()
+        except OSError as exc:
+            self.release()
+            raise RobotomError(f"{self.what} {self.path}: cannot tidy up after an earlier run ({_why(exc)})") from None
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> bool:
+        for s in self._staged:
+            shutil.rmtree(s, ignore_errors=True)
+        self._staged.clear()
+        self.release()
+        if isinstance(exc, OSError) and not isinstance(exc, RobotomError):
+            raise RobotomError(f"cannot write the result into {self.path} ({_why(exc)}); it is left as it was") from None
+        return False
+
+    def release(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)  # closing the descriptor releases the flock
+            self._lock_fd = None
+
+    # -- the transaction -----------------------------------------------------
+    def stage(self) -> Path:
+        """A fresh, empty staging folder beside ``out`` to write the whole result into."""
+        s = Path(tempfile.mkdtemp(dir=self.parent, prefix=self._stage_prefix()))
+        os.chmod(s, 0o777 & ~_umask())  # as mkdir would, not mkdtemp's 0700
+        self._staged.append(s)
+        return s
+
+    def work_folder(self) -> Path:
+        """A work folder beside ``out`` that survives kills (``reproduce``'s runs and checkpoints).
+
+        Created on first use with the finished work of the folder's current
+        result linked in, so what was done before is not done again.
+        """
+        w = self.partial_path
+        if not w.exists():
+            tmp = self.stage()
+            if self.path.is_dir():
+                _link_tree(self.path, tmp)
+            os.rename(tmp, w)
+            self._staged.remove(tmp)
+        return w
+
+    def commit(self, staged: Path) -> None:
+        """Put the complete result ``staged`` in place of ``out`` (atomically where the system can)."""
+        check_terminated()  # a process told to stop never commits
+        _fsync_tree(staged)
+        if not self.path.exists():
+            os.rename(staged, self.path)
+        elif _exchange(staged, self.path):
+            shutil.rmtree(staged, ignore_errors=True)  # now holds the previous result
+        else:
+            os.rename(self.path, self.old_path)
+            os.rename(staged, self.path)
+            shutil.rmtree(self.old_path, ignore_errors=True)
+        _fsync_dir(self.parent)
+        if staged in self._staged:
+            self._staged.remove(staged)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _link_tree(src: Path, dst: Path) -> None:
+    """Hard-link (or copy, across file systems) every file of ``src`` into ``dst``."""
+
+    def link(a: str, b: str) -> None:
+        try:
+            os.link(a, b)
+        except OSError:
+            shutil.copy2(a, b)
+
+    shutil.copytree(src, dst, dirs_exist_ok=True, copy_function=link)
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree(root: Path) -> None:
+    """Flush every folder of a staged result (its files were flushed as they were written)."""
+    for d, _, _ in os.walk(root):
+        _fsync_dir(Path(d))
