@@ -32,7 +32,7 @@ def run() -> None:
         raise SystemExit(143) from None
     finally:
         signal.signal(signal.SIGTERM, previous)
-    main()
+    main(prog_name="robotom")
 
 
 if __name__ == "__main__":  # pragma: no cover

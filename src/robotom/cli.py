@@ -134,7 +134,25 @@ def _quiet_unraisable() -> None:
 
 
 class Group(click.Group):
-    """Every command: a RobotomError or OSError is one line and exit 2; Ctrl-C 130, SIGTERM 143."""
+    """Every command: a RobotomError, OSError or bad option is one line and exit 2; Ctrl-C 130, SIGTERM 143."""
+
+    def main(self, args: Any = None, prog_name: str | None = None, complete_var: str | None = None,
+             standalone_mode: bool = True, **extra: Any) -> Any:
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.UsageError as exc:  # a wrong option or value: one line, with where to look
+            where = exc.ctx.command_path if exc.ctx is not None else "robotom"
+            click.echo(f"robotom: error: {exc.format_message()} (see '{where} --help')", err=True)
+            sys.exit(2)
+        except click.ClickException as exc:
+            click.echo(f"robotom: error: {exc.format_message()}", err=True)
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            click.echo("\nrobotom: interrupted", err=True)
+            sys.exit(130)
+        sys.exit(rv if isinstance(rv, int) else 0)
 
     def invoke(self, ctx: click.Context) -> Any:
         import signal
@@ -361,14 +379,14 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, thres
         table = st.markdown_table(summary, env + (f" ({actor_spec})" if actor_spec else ""))
         table += "\n\nHeld-out error of the best model (cm), median (quartiles) over seeds, against trajectories in the bank:\n\n"
         table += st.trajectories_table(curves)
+        click.echo(table)  # shown even if the disk then refuses the files
+        click.echo("\n".join(f"{label}: {sec:.1f} s of observer per run" for label, sec in timings.items()), err=True)
         if place is not None:
             staged = place.stage()
             atomic_write_json(staged / "study.json", {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(), "summary": summary, "by_trajectories": curves, "rows": rows})
             atomic_write_text(staged / "study.md", table + "\n")
             atomic_write_json(staged / "timings.json", timings)
             place.commit(staged)
-    click.echo(table)
-    click.echo("\n".join(f"{label}: {sec:.1f} s of observer per run" for label, sec in timings.items()), err=True)
 
 
 @main.command()
