@@ -1,5 +1,8 @@
 """Actors given as MODULE:NAME in the tests."""
 
+import sys
+import time
+
 import numpy as np
 
 
@@ -32,3 +35,77 @@ def late_nan(sensors):
 
 
 not_callable = 3
+
+
+# -- untrusted code: each of these must end in a one-line ActorError ----------
+def returns_none(sensors):
+    return None
+
+
+def returns_complex(sensors):
+    return [0.5, 0.1 + 0.2j]
+
+
+def returns_complex_array(sensors):
+    return np.array([0.5, 0.1 + 0.2j])
+
+
+def returns_huge_int(sensors):
+    return [10**400, 0]
+
+
+def returns_nested(sensors):
+    return [[0.5], [0.1]]
+
+
+def returns_strings(sensors):
+    return ["1.5", "0.1"]  # np.asarray would read these as numbers
+
+
+def returns_bools(sensors):
+    return [True, False]
+
+
+class _BadFloat:
+    def __float__(self):
+        raise ArithmeticError("no float for you")
+
+
+def bad_float(sensors):
+    return [_BadFloat(), 0.0]
+
+
+def _is_probe(sensors):
+    return bool(np.all(sensors == 0.5))
+
+
+_calls = {"n": 0}
+
+
+def exits_zero(sensors):
+    """Passes load_actor's probe, then calls sys.exit(0) on the third step of a run."""
+    _calls["n"] = 0 if _is_probe(sensors) else _calls["n"] + 1
+    if _calls["n"] >= 3:
+        sys.exit(0)
+    return [0.5, 0.0]
+
+
+def exits_five(sensors):
+    sys.exit(5)
+
+
+def raises_multiline(sensors):
+    raise ValueError("first line\nsecond line\n" + "x" * 1000)
+
+
+def sleeps_forever(sensors):
+    """Fine for the probe, then never returns."""
+    if not _is_probe(sensors):
+        while True:
+            time.sleep(3600)
+    return [0.5, 0.0]
+
+
+def prints(sensors):
+    print("actor says hello")  # must go to standard error, not into simulate's CSV
+    return [0.6, 0.0]

@@ -1,5 +1,9 @@
 """Actors given as controller files or MODULE:NAME: loaded, checked, run; the observer sees only poses."""
 
+import signal
+import threading
+import time
+
 import numpy as np
 import pytest
 
@@ -7,6 +11,8 @@ from robotom.actors import CallableActor, load_actor, observe_actor
 from robotom.controller import Controller
 from robotom.errors import ActorError
 from robotom.worlds import Scene, make_world
+
+NEEDS_ALARM = pytest.mark.skipif(not hasattr(signal, "setitimer"), reason="the actor timeout needs SIGALRM")
 
 
 def test_a_controller_file_and_a_callable_load_and_run(tmp_path, learned_actor):
@@ -46,3 +52,95 @@ def test_an_actor_failing_mid_trajectory_is_caught_by_the_world():
     actor = load_actor("helper_actors:late_nan", world)  # passes the probe
     with pytest.raises(ActorError, match="non-finite"):
         observe_actor(world, actor, Scene.make([[40.0, 0.0]]))
+
+
+# -- actors are untrusted code: whatever they do ends in one line naming them ---
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("helper_actors:returns_none", "returned None, expected 2 numbers"),
+        ("helper_actors:returns_complex", "returned a complex number"),
+        ("helper_actors:returns_complex_array", "returned a complex number"),
+        ("helper_actors:returns_huge_int", "returned an integer out of float range"),
+        ("helper_actors:bad_float", r"returned a _BadFloat whose float\(\) raised ArithmeticError: no float for you"),
+        ("helper_actors:returns_nested", "returned a nested sequence"),
+        ("helper_actors:returns_strings", r"returned a str \(value 0\), expected 2 numbers"),
+        ("helper_actors:returns_bools", "returned a boolean"),
+        ("helper_actors:exits_five", r"called sys.exit\(5\)"),
+        ("helper_actors:raises_multiline", "raised ValueError: first line second line xxx"),
+        ("helper_exit_at_import:actor", r"importing 'helper_exit_at_import' called sys.exit\(3\)"),
+    ],
+)
+def test_untrusted_actors_get_one_line_errors(spec, message):
+    with pytest.raises(ActorError, match=message) as info:
+        load_actor(spec, make_world("car"))
+    text = str(info.value)
+    assert text.startswith(f"actor {spec}") and "\n" not in text and len(text) < 300, text
+
+
+def test_an_actor_exiting_mid_run_is_an_error_not_an_exit():
+    world = make_world("car")
+    actor = load_actor("helper_actors:exits_zero", world)  # passes the probe
+    with pytest.raises(ActorError, match=r"^actor helper_actors:exits_zero called sys.exit\(0\)$"):
+        observe_actor(world, actor, Scene.make([[40.0, 0.0]]))
+
+
+@NEEDS_ALARM
+def test_an_actor_that_never_returns_is_stopped_by_its_timeout():
+    world = make_world("car")
+    handler = signal.getsignal(signal.SIGALRM)
+    actor = load_actor("helper_actors:sleeps_forever", world, timeout=0.2)  # the probe returns
+    assert actor.timeout == 0.2
+    t0 = time.monotonic()
+    with pytest.raises(ActorError, match=r"^actor helper_actors:sleeps_forever did not return within 0.2 s$"):
+        observe_actor(world, actor, Scene.make([[40.0, 0.0]]))
+    assert time.monotonic() - t0 < 5
+    # The previous handler is back and no timer is left running.
+    assert signal.getsignal(signal.SIGALRM) is handler
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+
+
+@NEEDS_ALARM
+def test_the_timeout_leaves_a_callers_own_timer_and_handler_alone():
+    fired = []
+    previous = signal.signal(signal.SIGALRM, lambda *a: fired.append(1))
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 30.0)
+        world = make_world("car")
+        actor = load_actor("helper_actors:seeker", world, timeout=0.5)
+        observe_actor(world, actor, Scene.make([[40.0, 0.0]]))
+        left, _ = signal.getitimer(signal.ITIMER_REAL)
+        assert 25 < left <= 30 and not fired
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def test_actors_run_off_the_main_thread_without_a_timeout():
+    world = make_world("car")
+    result = []
+    thread = threading.Thread(target=lambda: result.append(observe_actor(world, load_actor("helper_actors:seeker", world), Scene.make([[40.0, 0.0]]))))
+    thread.start()
+    thread.join()
+    assert result and result[0].shape == (1, world.steps + 1, 3)
+
+
+@NEEDS_ALARM
+def test_keyboard_interrupt_stays_an_interruption():
+    world = make_world("car")
+    with pytest.raises(KeyboardInterrupt):
+        observe_actor(world, CallableActor(_interrupted, "m:f"), Scene.make([[40.0, 0.0]]))
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+
+
+def _interrupted(sensors):
+    raise KeyboardInterrupt
+
+
+def test_what_an_actor_prints_goes_to_standard_error(capsys):
+    world = make_world("car")
+    actor = load_actor("helper_actors:prints", world)
+    observe_actor(world, actor, Scene.make([[40.0, 0.0]]), steps=3)
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.count("actor says hello") == 4  # the probe and three steps

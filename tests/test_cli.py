@@ -1,6 +1,7 @@
 """The command line: outputs users rely on, and every error path."""
 
 import json
+import signal
 import subprocess
 import sys
 
@@ -191,3 +192,88 @@ def test_the_command_line_takes_its_choices_from_the_registries(tmp_path):
     assert_clean_error(invoke("observe", "--env", "car", "--actor", "helper_actors:seeker", "--strategy", "mine-restarts",
                               "--out", tmp_path / "x"), "mine-restarts")
     assert_clean_error(invoke("run", "--env", "car", "--metric", "l3", "--out", tmp_path / "y"), "l3")
+
+
+# -- actors are untrusted code: one line, exit 2, clean standard output ---------
+NEEDS_ALARM = pytest.mark.skipif(not hasattr(signal, "setitimer"), reason="the actor timeout needs SIGALRM")
+UNTRUSTED = [
+    ("helper_actors:returns_none", [], "returned None, expected 2 numbers"),
+    ("helper_actors:returns_complex", [], "returned a complex number"),
+    ("helper_actors:returns_huge_int", [], "returned an integer out of float range"),
+    ("helper_actors:bad_float", [], "whose float() raised ArithmeticError"),
+    ("helper_actors:returns_nested", [], "returned a nested sequence"),
+    ("helper_actors:exits_zero", [], "called sys.exit(0)"),
+    ("helper_actors:exits_five", [], "called sys.exit(5)"),
+    ("helper_actors:raises_multiline", [], "raised ValueError: first line second line"),
+    pytest.param("helper_actors:sleeps_forever", ["--actor-timeout", 0.2], "did not return within 0.2 s", marks=NEEDS_ALARM),
+    ("helper_exit_at_import:actor", [], "importing 'helper_exit_at_import' called sys.exit(3)"),
+]
+
+
+def assert_one_line_actor_error(result, spec, fragment):
+    assert_clean_error(result, fragment)
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"robotom: error: actor {spec}"), result.stderr
+
+
+@pytest.mark.parametrize("spec, extra, fragment", UNTRUSTED)
+def test_simulate_with_an_untrusted_actor_fails_in_one_line(spec, extra, fragment):
+    r = invoke("simulate", "--env", "car", "--controller", spec, "--light", 40, 0, *extra)
+    assert_one_line_actor_error(r, spec, fragment)
+    assert r.stdout == ""
+
+
+@pytest.mark.parametrize("spec, extra, fragment", UNTRUSTED)
+def test_observe_with_an_untrusted_actor_fails_in_one_line_and_writes_nothing(tmp_path, spec, extra, fragment):
+    r = invoke("observe", "--env", "car", "--actor", spec, "--trajectories", 2, "--generations", 10, "--out", tmp_path / "o", *extra)
+    assert_one_line_actor_error(r, spec, fragment)
+    assert not (tmp_path / "o").exists()
+
+
+@NEEDS_ALARM
+def test_study_takes_the_actor_timeout():
+    r = invoke("study", "--env", "car", "--seeds", 1, "--scale", "smoke", "--actor", "helper_actors:sleeps_forever", "--actor-timeout", 0.2)
+    assert_one_line_actor_error(r, "helper_actors:sleeps_forever", "did not return within 0.2 s")
+
+
+def test_what_an_actor_prints_goes_to_stderr_and_the_csv_stays_clean():
+    r = invoke("simulate", "--env", "car", "--controller", "helper_actors:prints", "--light", 40, 0, "--steps", 5)
+    assert r.exit_code == 0, r.output
+    lines = r.stdout.splitlines()
+    assert lines[0] == "t,x,y,heading" and len(lines) == 7
+    assert all(len([float(v) for v in line.split(",")]) == 4 for line in lines[1:])
+    assert r.stderr.count("actor says hello") == 6  # the probe and five steps
+
+
+def _run_installed(*args, cwd):
+    import os
+    from pathlib import Path
+
+    import robotom
+
+    paths = [str(Path(robotom.__file__).parents[1]), str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in paths if p)}
+    return subprocess.run([sys.executable, "-m", "robotom.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd, env=env, timeout=120)
+
+
+@NEEDS_ALARM
+def test_a_real_process_keeps_its_csv_clean_and_stops_untrusted_actors(tmp_path):
+    r = _run_installed("simulate", "--env", "car", "--controller", "helper_prints_at_import:actor", "--light", 40, 0, "--steps", 3, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[0] == "t,x,y,heading" and len(r.stdout.splitlines()) == 5
+    assert "imported, says hello" in r.stderr and r.stderr.count("called, says hello") == 4
+    for spec, extra, fragment in [
+        ("helper_exit_at_import:actor", [], "called sys.exit(3)"),
+        ("helper_actors:exits_zero", [], "called sys.exit(0)"),
+        ("helper_actors:sleeps_forever", ["--actor-timeout", 0.3], "did not return within 0.3 s"),
+    ]:
+        r = _run_installed("simulate", "--env", "car", "--controller", spec, "--light", 40, 0, *extra, cwd=tmp_path)
+        assert r.returncode == 2 and r.stdout == "", (spec, r.stdout, r.stderr)
+        assert r.stderr.splitlines() == [r.stderr.strip()] and r.stderr.startswith(f"robotom: error: actor {spec}") and fragment in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf", "soon"])
+def test_the_actor_timeout_must_be_a_positive_finite_number(value):
+    r = invoke("simulate", "--env", "car", "--controller", "helper_actors:seeker", "--light", 40, 0, "--actor-timeout", value)
+    assert_clean_error(r, "--actor-timeout")
+    assert r.stdout == ""

@@ -2,6 +2,7 @@
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -51,7 +52,7 @@ def test_round_trip(tmp_path):
         (lambda d: d["weights"].pop(), "need 2 weight matrices"),
         (lambda d: d["weights"][0].pop(), r"weights have shape \[3, 2\], expected \[4, 2\]"),
         (lambda d: d["biases"][1].append(1.0), r"biases have shape \[3\], expected \[2\]"),
-        (lambda d: d["weights"][1][0].__setitem__(0, "a"), "must be numbers"),
+        (lambda d: d["weights"][1][0].__setitem__(0, "a"), "layer 1, row 0, column 0: weights must be numbers, not a string"),
     ],
 )
 def test_malformed_files_get_clear_errors(tmp_path, mutate, message):
@@ -78,3 +79,134 @@ def test_non_finite_and_non_json_and_wrong_world(tmp_path):
         Controller.load(path, make_world("epuck"))
     with pytest.raises(RobotomError, match="cannot read controller"):
         Controller.load(tmp_path / "missing.json")
+
+
+# -- any bytes in a controller file: a controller or one line naming the file ---
+def _good_text():
+    return json.dumps(make().to_dict())
+
+
+def _first_weight(replacement):
+    """The file's text with its first weight written as ``replacement``."""
+    data = make().to_dict()
+    marker = 123.25
+    data["weights"][0][0][0] = marker
+    return json.dumps(data).replace(repr(marker), replacement, 1)
+
+
+def _with(mutate):
+    data = make().to_dict()
+    mutate(data)
+    return json.dumps(data)
+
+
+BAD_FILES = {
+    "garbage": (bytes(range(256)) * 8, r"not UTF-8 text \(byte 0x80 at offset 128\)"),
+    "latin-1": (_good_text().replace('"car"', '"caf\u00e9"').encode("latin-1"), r"not UTF-8 text \(byte 0xe9"),
+    "utf-16 with BOM": (_good_text().encode("utf-16"), r"not UTF-8 text \(UTF-16"),
+    "array 100,000 deep": (b"[" * 100_000 + b"]" * 100_000, r"JSON nested too deep \(more than 32 levels, line 1\)"),
+    "object 100,000 deep": (b'{"a":' * 100_000 + b"1" + b"}" * 100_000, "nested too deep"),
+    "deep on line 40": (b"[\n" * 40 + b"]" * 40, r"nested too deep \(more than 32 levels, line 33\)"),
+    "5001-digit integer": (_first_weight("1" + "0" * 5000).encode(), r"integer 100000000000\.\.\. \(5001 digits\) is out of float range"),
+    "10**400 as an integer": (_first_weight(str(10**400)).encode(), r"\(401 digits\) is out of float range"),
+    "10**310 as an integer": (_first_weight(str(10**310)).encode(), r"layer 0, row 0, column 0: weights must be within float range, not a 311-digit integer"),
+    "1e400 literal": (_first_weight("1e400").encode(), r"number 1e400 is out of float range"),
+    "NaN literal": (_first_weight("NaN").encode(), r"non-finite number NaN"),
+    "-Infinity literal": (_first_weight("-Infinity").encode(), r"non-finite number -Infinity"),
+    "weight as a string": (_first_weight('"1.5"').encode(), r"layer 0, row 0, column 0: weights must be numbers, not a string"),
+    "weight as a boolean": (_first_weight("true").encode(), r"weights must be numbers, not a boolean \(true\)"),
+    "bias as null": (_with(lambda d: d["biases"][1].__setitem__(1, None)).encode(), r"layer 1, bias 1: biases must be numbers, not null"),
+    "bias as a boolean": (_with(lambda d: d["biases"][0].__setitem__(0, False)).encode(), r"biases must be numbers, not a boolean \(false\)"),
+    "version true": (_with(lambda d: d.update(version=True)).encode(), r"'version' must be the integer 1, not a boolean \(true\)"),
+    "version 1.0": (_with(lambda d: d.update(version=1.0)).encode(), r"'version' must be the integer 1, not the number 1.0"),
+    "version as a string": (_with(lambda d: d.update(version="1")).encode(), r"'version' must be the integer 1, not a string"),
+    "format as a list": (_with(lambda d: d.update(format=["robotom-controller"])).encode(), "not a robotom controller"),
+    "layer size true": (_with(lambda d: d.update(layers=[2, True, 2])).encode(), "positive integers"),
+    "layer size 10**200": (_with(lambda d: d.update(layers=[2, 10**200, 2])).encode(), r"positive integers \(at most 100000\)"),
+    "ragged row": (_with(lambda d: d["weights"][0][3].extend([0.0] * 3)).encode(), "layer 0, row 3 has 5 numbers, expected 2"),
+    "short row": (_with(lambda d: d["weights"][1][1].pop()).encode(), "layer 1, row 1 has 3 numbers, expected 4"),
+    "row as a number": (_with(lambda d: d["weights"][0].__setitem__(2, 0.5)).encode(), r"layer 0, row 2: weights must be a list of 2 numbers, not the number 0.5"),
+    "duplicate key": (_good_text().replace('"version": 1', '"version": 1, "version": 1').encode(), "duplicate key 'version'"),
+    "other transfer": (_good_text().replace("2/pi*arctan", "tanh").encode(), "unsupported transfer function 'tanh'"),
+    "a JSON list": (b"[1, 2, 3]", "expected a JSON object, not a list"),
+    "empty": (b"", r"not valid JSON \(Expecting value, line 1\)"),
+    "unterminated string": (b'{"format": "' + b'\\"' * 100_000, "not valid JSON"),
+    # (made when the test runs: 20 MB)
+    "10-million-number row": (
+        lambda: _with(lambda d: d["weights"][0].__setitem__(1, [0] * 10_000_000)).encode(), r"too large for a controller file \(over 4 MiB\)"
+    ),
+    "oversized, blank": (lambda: b" " * (4 * 1024 * 1024 + 1), "too large for a controller file"),
+}
+
+
+@pytest.mark.parametrize("raw, message", BAD_FILES.values(), ids=BAD_FILES.keys())
+def test_any_bytes_get_one_line_naming_the_file(tmp_path, raw, message):
+    path = tmp_path / "actor.json"
+    path.write_bytes(raw() if callable(raw) else raw)
+    with pytest.raises(RobotomError, match=message) as info:
+        Controller.load(path, make_world("car"))
+    text = str(info.value)
+    assert text.startswith(f"{path}: ") and "\n" not in text and len(text) < 300, text
+    assert type(info.value) is RobotomError
+
+
+def test_a_row_of_ten_million_numbers_is_reported_by_its_shape_quickly():
+    row = [0.0] * 10_000_000
+    ragged, wide = make().to_dict(), make().to_dict()
+    ragged["weights"][0][1] = row
+    wide["weights"][0] = [row] * 4
+    t0 = time.perf_counter()
+    with pytest.raises(RobotomError, match=r"^c.json: layer 0, row 1 has 10000000 numbers, expected 2$"):
+        Controller.from_dict(ragged, "c.json")
+    with pytest.raises(RobotomError, match=r"weights have shape \[4, 10000000\], expected \[4, 2\]"):
+        Controller.from_dict(wide, "c.json")
+    assert time.perf_counter() - t0 < 0.05  # lengths only: no number is looked at
+
+
+def test_files_just_within_the_bounds_load(tmp_path):
+    # A UTF-8 byte order mark, integers, and numbers at the edges of float range are fine.
+    data = make().to_dict()
+    data["weights"][0][0] = [1, -(10**308)]
+    data["biases"][0][0] = 1.7e308
+    data["biases"][1][0] = 5e-324
+    path = tmp_path / "c.json"
+    path.write_bytes(b"\xef\xbb\xbf" + json.dumps(data).encode())
+    c = Controller.load(path, make_world("car"))
+    assert c.params[0] == 1.0 and c.params[1] == -1e308 and c.params[8] == 1.7e308
+    # A file padded close to the size limit still loads.
+    path.write_bytes(json.dumps(data).encode() + b" " * (4 * 1024 * 1024 - 2000))
+    assert Controller.load(path).layers == (2, 4, 2)
+
+
+def test_the_world_name_in_a_message_stays_one_short_line(tmp_path):
+    data = make().to_dict()
+    data["world"] = "line\n" * 10_000
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(RobotomError, match="made for world 'line") as info:
+        Controller.load(path, make_world("car"))
+    assert "\n" not in str(info.value) and len(str(info.value)) < 300
+
+
+def test_mangled_files_give_a_controller_or_one_line(tmp_path):
+    # A small seeded fuzz: bytes changed, inserted or cut anywhere in a good file.
+    rng = np.random.default_rng(0)
+    good = bytearray(json.dumps(make().to_dict()).encode())
+    path = tmp_path / "c.json"
+    alphabet = b'[]{}",:.-+eE0123456789 \\\nntrufalsNaIy\x00\xff\xc3'
+    for _ in range(400):
+        raw = bytearray(good)
+        for _ in range(int(rng.integers(1, 4))):
+            at = int(rng.integers(len(raw)))
+            what = rng.integers(3)
+            if what == 0:
+                raw[at] = alphabet[rng.integers(len(alphabet))]
+            elif what == 1:
+                raw[at:at] = bytes(alphabet[i] for i in rng.integers(len(alphabet), size=int(rng.integers(1, 6))))
+            else:
+                del raw[at : at + int(rng.integers(1, 20))]
+        path.write_bytes(bytes(raw))
+        try:
+            Controller.load(path, make_world("car"))
+        except RobotomError as exc:
+            assert str(exc).startswith(str(path)) and "\n" not in str(exc), str(exc)

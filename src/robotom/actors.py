@@ -5,10 +5,13 @@ An actor is given as a SPEC:
 * a path to a controller file (``actor.json``, see :mod:`robotom.controller`),
 * or ``MODULE:NAME``, any importable Python callable that maps a sensor
   vector (``(n_inputs,)`` floats in [0, 1]) to ``n_outputs`` motor values
-  in [-1, 1]. Values outside [-1, 1] are clipped; a callable that raises,
-  returns the wrong number of values or a non-finite value gets an
-  :class:`~robotom.errors.ActorError` that names it. It should be stateless
-  (it is called once per step, trajectories one after another).
+  in [-1, 1]. Values outside [-1, 1] are clipped. It is untrusted code
+  (:mod:`robotom.guard`): one that raises, calls ``sys.exit()``, returns
+  anything but ``n_outputs`` finite numbers or takes longer than its
+  timeout for one call (default 10 s) gets an
+  :class:`~robotom.errors.ActorError` that names it, and what it prints
+  goes to standard error. It should be stateless (it is called once per
+  step, trajectories one after another).
 
 :func:`observe_actor` is the only bridge between actor and observer: it
 returns the actor's poses under the scenes the observer chose.
@@ -16,6 +19,7 @@ returns the actor's poses under the scenes the observer chose.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import sys
@@ -26,17 +30,28 @@ from typing import Any, Callable
 import numpy as np
 
 from .controller import Controller
-from .errors import ActorError, RobotomError
+from .errors import ActorError, RobotomError, one_line
+from .guard import DEFAULT_ACTOR_TIMEOUT, GuardedCalls, check_timeout, describe_exception, exit_call
 from .rollout import rollout
-from .worlds.base import Scene, World, check_outputs
+from .worlds.base import Scene, World
 
 
 @dataclass(frozen=True)
 class CallableActor:
-    """A Python callable as an actor; ``name`` is what error messages show."""
+    """A Python callable as an actor; ``name`` is what error messages show.
+
+    ``timeout`` (seconds, None for none) bounds one call when the actor is
+    run through :class:`~robotom.guard.GuardedCalls`, as
+    :meth:`World.observe` and :func:`load_actor` do; calling the
+    ``CallableActor`` itself calls ``fn`` unprotected.
+    """
 
     fn: Callable[[np.ndarray], Any]
     name: str
+    timeout: float | None = DEFAULT_ACTOR_TIMEOUT
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "timeout", check_timeout(self.timeout))
 
     def __call__(self, sensors: np.ndarray) -> Any:
         return self.fn(sensors)
@@ -45,39 +60,77 @@ class CallableActor:
 Actor = Controller | CallableActor
 
 
-def load_callable(spec: str) -> CallableActor:
+def _user_code(spec: str, what: str, thunk: Callable[[], Any]) -> Any:
+    """``thunk()`` (importing or reading the user's module): prints to stderr, exits and errors as ActorError."""
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            return thunk()
+    except KeyboardInterrupt:
+        raise
+    except SystemExit as exc:
+        raise ActorError(f"actor {spec}: {what} called {exit_call(exc)}") from None
+
+
+def load_callable(spec: str, timeout: float | None = DEFAULT_ACTOR_TIMEOUT) -> CallableActor:
+    """The callable ``MODULE:NAME`` as an actor (imported, not yet called).
+
+    Importing runs the module's code: what it prints goes to standard error,
+    an exception or ``sys.exit()`` there is an ActorError. The import itself
+    is not timed (a slow import of a large library is not a hung actor).
+    """
     module_name, _, attr = spec.partition(":")
     if not module_name or not attr:
-        raise RobotomError(f"actor {spec!r}: expected a controller file or MODULE:NAME")
+        raise RobotomError(f"actor {one_line(spec)!r}: expected a controller file or MODULE:NAME")
+    timeout = check_timeout(timeout)
+    shown = one_line(spec)  # what messages show: one line, whatever the user typed
     if os.getcwd() not in sys.path and "" not in sys.path:
         sys.path.insert(0, os.getcwd())  # as `python -m` would, for the user's own modules
-    try:
-        module = importlib.import_module(module_name)
-    except Exception as exc:  # import errors of user code, of any kind
-        raise ActorError(f"actor {spec}: cannot import {module_name!r} ({type(exc).__name__}: {exc})") from None
-    obj: Any = module
-    for part in attr.split("."):
+
+    def import_it() -> Any:
         try:
-            obj = getattr(obj, part)
-        except AttributeError:
-            raise ActorError(f"actor {spec}: {module_name!r} has no attribute {attr!r}") from None
+            return importlib.import_module(module_name)
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except BaseException as exc:  # import errors of user code, of any kind
+            raise ActorError(f"actor {shown}: cannot import {module_name!r} ({describe_exception(exc)})") from None
+
+    def get_attr() -> Any:
+        obj = module
+        for part in attr.split("."):
+            try:
+                obj = getattr(obj, part)
+            except AttributeError:
+                raise ActorError(f"actor {shown}: {module_name!r} has no attribute {attr!r}") from None
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except BaseException as exc:  # a module __getattr__ or a property: user code
+                raise ActorError(f"actor {shown}: getting {attr!r} raised {describe_exception(exc)}") from None
+        return obj
+
+    module = _user_code(shown, f"importing {module_name!r}", import_it)
+    obj = _user_code(shown, f"getting {attr!r}", get_attr)
     if not callable(obj):
-        raise ActorError(f"actor {spec}: {attr!r} is not callable")
-    return CallableActor(obj, spec)
+        raise ActorError(f"actor {shown}: {attr!r} is not callable")
+    return CallableActor(obj, spec, timeout)
 
 
-def load_actor(spec: str, world: World) -> Actor:
-    """The actor named by ``spec`` (a controller file or ``MODULE:NAME``), checked."""
+def load_actor(spec: str, world: World, timeout: float | None = DEFAULT_ACTOR_TIMEOUT) -> Actor:
+    """The actor named by ``spec`` (a controller file or ``MODULE:NAME``), checked.
+
+    A ``MODULE:NAME`` actor is called once on a probe (all sensors 0.5)
+    through the same protected call as every step (:class:`GuardedCalls`);
+    ``timeout`` (seconds, None for none) bounds each of its calls.
+    """
     path = Path(spec)
-    if spec.endswith(".json") or path.is_file():
-        return Controller.load(path, world)
-    actor = load_callable(spec)
-    probe = np.full(world.n_inputs, 0.5)
     try:
-        out = actor(probe)
-    except Exception as exc:
-        raise ActorError(f"actor {spec} raised {type(exc).__name__}: {exc}") from None
-    check_outputs(out, world.n_outputs, spec)
+        is_file = path.is_file()
+    except (OSError, ValueError):  # a name too long for a file name, say
+        is_file = False
+    if spec.endswith(".json") or is_file:
+        return Controller.load(path, world)
+    actor = load_callable(spec, timeout)
+    with GuardedCalls(actor, world.n_outputs) as call:
+        call(np.full(world.n_inputs, 0.5))
     return actor
 
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from . import __version__
 from .errors import RobotomError
+from .guard import DEFAULT_ACTOR_TIMEOUT
 
 
 class FiniteFloat(click.ParamType):
@@ -191,9 +192,23 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
     click.echo(f"wrote {out}/report.json, {out}/actor.json, {out}/models/", err=True)
 
 
+class _Seconds(click.FloatRange):
+    """A number of seconds: finite and > 0."""
+
+    def convert(self, value: Any, param: Any, ctx: Any) -> float:
+        v = super().convert(value, param, ctx)
+        if not math.isfinite(v):  # FloatRange lets nan and inf through
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return v
+
+
+ACTOR_TIMEOUT = click.option("--actor-timeout", type=_Seconds(min=0, min_open=True), default=DEFAULT_ACTOR_TIMEOUT, show_default=True, metavar="S", help="Seconds one call of a MODULE:NAME actor may take before the run stops.")
+
+
 @main.command()
 @ENV
 @click.option("--actor", "actor_spec", required=True, metavar="SPEC", help="A controller file or a Python callable MODULE:NAME.")
+@ACTOR_TIMEOUT
 @click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end. [default: 12]")
 @click.option("--generations", type=click.IntRange(min=1), default=None, help="ES strategies: estimation generations in all. [default: the scale's]")
 @ITERATIONS
@@ -203,14 +218,14 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @STRATEGY
 @METRIC
 @EXPLORATION
-def observe(env: str, actor_spec: str, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None) -> None:
+def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None) -> None:
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
     from .progress import TerminalProgress
 
     world = _world(env)
-    actor = load_actor(actor_spec, world)
+    actor = load_actor(actor_spec, world, timeout=actor_timeout)
     config = _configure(
         scale, env, strategy, trajectories=trajectories, generations=generations, metric=metric,
         exploration=exploration, lm_iterations=iterations,
@@ -231,17 +246,18 @@ def observe(env: str, actor_spec: str, trajectories: int | None, generations: in
 @main.command()
 @ENV
 @click.option("--controller", "spec", required=True, metavar="SPEC", help="A controller file or a Python callable MODULE:NAME.")
+@ACTOR_TIMEOUT
 @click.option("--light", nargs=2, type=FINITE, required=True, metavar="X Y", help="Light position (cm).")
 @click.option("--start", nargs=3, type=FINITE, default=(0.0, 0.0, 0.0), metavar="X Y HEADING", help="Start pose (cm, cm, rad). [default: 0 0 0]")
 @click.option("--steps", type=click.IntRange(min=1, max=1_000_000), default=None, help="Steps. [default: the world's]")
 @click.option("--trap", nargs=2, type=FINITE, default=None, metavar="X Y", help="Trap position (cm), felt by trap sensors.")
-def simulate(env: str, spec: str, light: tuple[float, float], start: tuple[float, float, float], steps: int | None, trap: tuple[float, float] | None) -> None:
+def simulate(env: str, spec: str, actor_timeout: float, light: tuple[float, float], start: tuple[float, float, float], steps: int | None, trap: tuple[float, float] | None) -> None:
     """Print one trajectory as CSV: t (s), x, y (cm), heading (rad)."""
     from .actors import load_actor, observe_actor
     from .worlds import Scene
 
     world = _world(env)
-    actor = load_actor(spec, world)
+    actor = load_actor(spec, world, timeout=actor_timeout)
     scene = Scene.make([light], None if trap is None else [trap], [start])
     traj = observe_actor(world, actor, scene, steps)[0]
     lines = ["t,x,y,heading"]
@@ -273,13 +289,14 @@ def _choices(source: Callable[[], Sequence[str]]):
 @click.option("--metric", default=None, callback=_choices(_metric_names), help="Comma-separated trajectory distances to compare.")
 @click.option("--exploration", default=None, callback=_choices(_exploration_names), help="Comma-separated: eea, random.")
 @click.option("--actor", "actor_spec", default=None, metavar="SPEC", help="A fixed actor (file or MODULE:NAME). [default: each seed's learned actor, as `run` makes it]")
+@ACTOR_TIMEOUT
 @click.option("--threshold", type=click.FloatRange(min=0, min_open=True), default=0.1, show_default=True, help="Success: best model's held-out error at most this fraction of the actor's path extent.")
 @click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end.")
 @click.option("--generations", type=click.IntRange(min=1), default=None, help="ES strategies: estimation generations in all.")
 @ITERATIONS
 @SCALE
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
-def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, threshold, trajectories, generations, iterations, scale, out) -> None:
+def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
     from .actors import load_actor
@@ -287,7 +304,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, thres
     from .progress import TerminalProgress
 
     world = _world(env)
-    actor = load_actor(actor_spec, world) if actor_spec else None
+    actor = load_actor(actor_spec, world, timeout=actor_timeout) if actor_spec else None
     config = _configure(scale, env, trajectories=trajectories, generations=generations, lm_iterations=iterations)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration])

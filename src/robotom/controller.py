@@ -30,20 +30,32 @@ loaded without pickle and checked on load.
 
 from __future__ import annotations
 
+import codecs
 import json
 import math
+import numbers
+import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .errors import RobotomError
+from .errors import RobotomError, one_line
 from .io import atomic_write_text
 
 FORMAT = "robotom-controller"
 VERSION = 1
+TRANSFER = "2/pi*arctan"
 DEFAULT_HIDDEN: tuple[int, ...] = (4,)
+
+#: a controller file larger than this is refused (a 2-4-2 network takes 1 KiB;
+#: 4 MiB hold more than 100,000 weights as ``save`` writes them)
+MAX_FILE_BYTES = 4 * 1024 * 1024
+#: nesting depth of JSON arrays and objects (a controller file has 4)
+MAX_DEPTH = 32
+#: neurons in one layer of a controller file
+MAX_LAYER_SIZE = 100_000
 
 
 def layer_sizes(n_inputs: int, hidden: Sequence[int], n_outputs: int) -> tuple[int, ...]:
@@ -116,7 +128,7 @@ class Controller:
             "version": VERSION,
             "world": self.world,
             "layers": list(self.layers),
-            "transfer": "2/pi*arctan",
+            "transfer": TRANSFER,
             "weights": [w.tolist() for w in weights],
             "biases": [b.tolist() for b in biases],
         }
@@ -126,68 +138,228 @@ class Controller:
 
     @staticmethod
     def from_dict(data: Any, source: str = "controller") -> "Controller":
+        """The controller a file's JSON describes, every field checked (RobotomError naming ``source``)."""
+
         def bad(msg: str) -> RobotomError:
             return RobotomError(f"{source}: {msg}")
 
         if not isinstance(data, dict):
-            raise bad("expected a JSON object")
+            raise bad(f"expected a JSON object, not {_json_kind(data)}")
         if data.get("format") != FORMAT:
             raise bad(f"not a robotom controller (format should be {FORMAT!r})")
-        if data.get("version") != VERSION:
-            raise bad(f"unsupported version {data.get('version')!r} (expected {VERSION})")
+        version = data.get("version")
+        if not _is_int(version):
+            raise bad(f"'version' must be the integer {VERSION}, not {_json_kind(version)}")
+        if version != VERSION:
+            raise bad(f"unsupported version {_short(version)} (expected {VERSION})")
+        if data.get("transfer", TRANSFER) != TRANSFER:
+            raise bad(f"unsupported transfer function {_short(data['transfer'])} (expected {TRANSFER!r})")
         world = data.get("world")
         if not isinstance(world, str):
-            raise bad("missing 'world'")
+            raise bad("missing 'world'" if world is None else f"'world' must be a string, not {_json_kind(world)}")
         layers = data.get("layers")
         if (
             not isinstance(layers, list)
             or len(layers) < 2
-            or not all(isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in layers)
+            or not all(_is_int(n) and 0 < n <= MAX_LAYER_SIZE for n in layers)
         ):
-            raise bad("'layers' must be a list of at least two positive integers")
+            raise bad(f"'layers' must be a list of at least two positive integers (at most {MAX_LAYER_SIZE})")
         weights, biases = data.get("weights"), data.get("biases")
         if not isinstance(weights, list) or not isinstance(biases, list):
             raise bad("missing 'weights' or 'biases'")
         if len(weights) != len(layers) - 1 or len(biases) != len(layers) - 1:
-            raise bad(f"layers {layers} need {len(layers) - 1} weight matrices and bias vectors")
+            raise bad(f"layers {_short(layers)} need {len(layers) - 1} weight matrices and bias vectors")
         flat = []
         for i, (n_in, n_out) in enumerate(zip(layers[:-1], layers[1:])):
-            try:
-                w = np.asarray(weights[i], dtype=np.float64)
-                b = np.asarray(biases[i], dtype=np.float64)
-            except (TypeError, ValueError):
-                raise bad(f"layer {i}: weights and biases must be numbers") from None
-            if w.shape != (n_out, n_in):
-                raise bad(f"layer {i}: weights have shape {list(w.shape)}, expected [{n_out}, {n_in}]")
-            if b.shape != (n_out,):
-                raise bad(f"layer {i}: biases have shape {list(b.shape)}, expected [{n_out}]")
-            if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
+            # Shapes first, by lengths alone (quick, whatever their size), then the numbers.
+            w, b = weights[i], biases[i]
+            if not isinstance(w, list):
+                raise bad(f"layer {i}: weights must be a list of {n_out} rows, not {_json_kind(w)}")
+            for r, row in enumerate(w):
+                if not isinstance(row, list):
+                    raise bad(f"layer {i}, row {r}: weights must be a list of {n_in} numbers, not {_json_kind(row)}")
+            lengths = {len(row) for row in w}
+            if len(lengths) > 1 and len(w) == n_out:
+                r = next(r for r, row in enumerate(w) if len(row) != n_in)
+                k = len(w[r])
+                raise bad(f"layer {i}, row {r} has {k} number{'s' if k != 1 else ''}, expected {n_in}")
+            if len(lengths) > 1:
+                raise bad(f"layer {i}: weights have {len(w)} rows of unequal lengths, expected {n_out} rows of {n_in}")
+            shape = [len(w), *lengths] if w else [0]
+            if shape != [n_out, n_in]:
+                raise bad(f"layer {i}: weights have shape {shape}, expected [{n_out}, {n_in}]")
+            if not isinstance(b, list):
+                raise bad(f"layer {i}: biases must be a list of {n_out} numbers, not {_json_kind(b)}")
+            if len(b) != n_out:
+                raise bad(f"layer {i}: biases have shape [{len(b)}], expected [{n_out}]")
+            for r, row in enumerate(w):
+                _check_numbers(row, lambda c: f"layer {i}, row {r}, column {c}: weights", bad)
+            _check_numbers(b, lambda c: f"layer {i}, bias {c}: biases", bad)
+            wa = np.array(w, dtype=np.float64).reshape(n_out, n_in)
+            ba = np.array(b, dtype=np.float64).reshape(n_out)
+            if not (np.all(np.isfinite(wa)) and np.all(np.isfinite(ba))):
                 raise bad(f"layer {i}: non-finite weight or bias")
-            flat += [w.reshape(-1), b]
+            flat += [wa.reshape(-1), ba]
         return Controller(world=world, layers=tuple(layers), params=np.concatenate(flat))
 
     @staticmethod
     def load(path: str | Path, world: Any | None = None) -> "Controller":
-        """Read a controller file; with ``world``, check it fits that world."""
+        """Read a controller file; with ``world``, check it fits that world.
+
+        Any bytes give either a controller or a one-line RobotomError naming
+        the file: too large, not UTF-8, not JSON (with the line), nested too
+        deep, numbers beyond float range, or fields that do not fit.
+        """
         path = Path(path)
+        source = one_line(str(path), 1000)
         try:
-            text = path.read_text()
+            with open(path, "rb") as f:
+                raw = f.read(MAX_FILE_BYTES + 1)
         except OSError as exc:
-            raise RobotomError(f"cannot read controller {path}: {exc.strerror}") from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise RobotomError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
-        ctrl = Controller.from_dict(data, source=str(path))
+            raise RobotomError(f"cannot read controller {source}: {exc.strerror or exc}") from None
+        ctrl = Controller.from_dict(parse_json(raw, source), source=source)
         if world is not None:
-            ctrl.check_world(world, source=str(path))
+            ctrl.check_world(world, source=source)
         return ctrl
 
     def check_world(self, world: Any, source: str = "controller") -> None:
         if self.world != world.name:
-            raise RobotomError(f"{source}: made for world {self.world!r}, not {world.name!r}")
+            raise RobotomError(f"{source}: made for world {_short(self.world)}, not {world.name!r}")
         if self.layers[0] != world.n_inputs or self.layers[-1] != world.n_outputs:
             raise RobotomError(
                 f"{source}: layers {list(self.layers)} do not fit {world.name!r} "
                 f"({world.n_inputs} inputs, {world.n_outputs} outputs)"
             )
+
+
+# -- reading untrusted bytes ---------------------------------------------------
+class _BadJSON(Exception):
+    """A parse hook's complaint (private): the message says what is wrong."""
+
+
+# A JSON string, or an unterminated one up to the end of its line: so the
+# depth scan below never counts brackets inside strings and runs in linear time.
+_STRING = re.compile(r'"[^"\\\n]*(?:\\.[^"\\\n]*)*"?')
+
+
+def _too_deep(text: str, limit: int) -> int | None:
+    """The line where ``[`` and ``{`` (outside strings) first nest deeper than ``limit``, or None."""
+    if text.count("[") + text.count("{") <= limit:
+        return None
+    bare = _STRING.sub("", text)
+    codes = np.frombuffer(bare.encode("ascii", "replace"), dtype=np.uint8)
+    step = np.isin(codes, (0x5B, 0x7B)).astype(np.int64) - np.isin(codes, (0x5D, 0x7D))
+    deeper = np.flatnonzero(np.cumsum(step) > limit)
+    if deeper.size == 0:
+        return None
+    return bare.count("\n", 0, int(deeper[0])) + 1
+
+
+def _parse_int(s: str) -> int:
+    digits = len(s.lstrip("-"))
+    if digits > 330:  # beyond 1.8e308 (309 digits), and far from int()'s 4300-digit limit
+        raise _BadJSON(f"integer {s[:12]}... ({digits} digits) is out of float range")
+    return int(s)
+
+
+def _parse_float(s: str) -> float:
+    v = float(s)
+    if not math.isfinite(v):
+        raise _BadJSON(f"number {one_line(s, 40)} is out of float range")
+    return v
+
+
+def _parse_constant(s: str) -> Any:
+    raise _BadJSON(f"non-finite number {s} (weights and biases must be finite JSON numbers)")
+
+
+def _object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    d: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in d:  # json.loads would keep the last one silently
+            raise _BadJSON(f"duplicate key {_short(k)}")
+        d[k] = v
+    return d
+
+
+def parse_json(raw: bytes, source: str) -> Any:
+    """The JSON value in ``raw`` (a controller file's bytes), or a one-line RobotomError naming ``source``."""
+
+    def bad(msg: str) -> RobotomError:
+        return RobotomError(f"{source}: {msg}")
+
+    if len(raw) > MAX_FILE_BYTES:
+        raise bad(f"too large for a controller file (over {MAX_FILE_BYTES // (1024 * 1024)} MiB)")
+    if raw.startswith((codecs.BOM_UTF32_LE, codecs.BOM_UTF32_BE)):
+        raise bad("not UTF-8 text (UTF-32, by its byte order mark); save it as UTF-8")
+    if raw.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
+        raise bad("not UTF-8 text (UTF-16, by its byte order mark); save it as UTF-8")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise bad(f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})") from None
+    text = text.removeprefix("\ufeff")  # a UTF-8 byte order mark, as some editors write
+    line = _too_deep(text, MAX_DEPTH)
+    if line is not None:
+        raise bad(f"JSON nested too deep (more than {MAX_DEPTH} levels, line {line})")
+    try:
+        return json.loads(
+            text, parse_int=_parse_int, parse_float=_parse_float, parse_constant=_parse_constant,
+            object_pairs_hook=_object,
+        )
+    except json.JSONDecodeError as exc:
+        raise bad(f"not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    except _BadJSON as exc:
+        raise bad(str(exc)) from None
+    except RecursionError:  # not reached after the depth check; kept as a guard
+        raise bad(f"JSON nested too deep (more than {MAX_DEPTH} levels)") from None
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _json_kind(x: Any) -> str:
+    """What a JSON value is, in JSON's words."""
+    if x is None:
+        return "null"
+    if isinstance(x, bool):
+        return f"a boolean ({'true' if x else 'false'})"
+    if isinstance(x, str):
+        return "a string"
+    if isinstance(x, list):
+        return "a list"
+    if isinstance(x, dict):
+        return "an object"
+    if isinstance(x, (int, float)):
+        return f"the number {_short(x)}"
+    return f"a {type(x).__name__}"
+
+
+def _short(x: Any) -> str:
+    """``repr(x)`` for a message: one line, short."""
+    try:
+        return one_line(repr(x), 60)
+    except ValueError:  # an int beyond int()'s 4300 digits (only from Python, not from a file)
+        return f"an {type(x).__name__} too large to show"
+
+
+def _check_numbers(values: list[Any], where: Callable[[int], str], bad: Callable[[str], RobotomError]) -> None:
+    """Every value a real number (not a string, boolean or null) within float range."""
+    for c, x in enumerate(values):
+        t = type(x)
+        if t is float:
+            continue
+        if t is int or (isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))):
+            try:
+                float(x)
+            except OverflowError:
+                what = _short(x)
+                if _is_int(x):
+                    try:
+                        what = f"a {len(str(abs(x)))}-digit integer"
+                    except ValueError:  # beyond int()'s 4300 digits (only from Python, not from a file)
+                        what = "an integer of more than 4300 digits"
+                raise bad(f"{where(c)} must be within float range, not {what}") from None
+            continue
+        raise bad(f"{where(c)} must be numbers, not {_json_kind(x)}")

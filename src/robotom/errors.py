@@ -16,3 +16,9 @@ class RobotomError(Exception):
 
 class ActorError(RobotomError):
     """An actor (a controller file or a ``MODULE:NAME`` callable) misbehaved."""
+
+
+def one_line(text: str, limit: int = 200) -> str:
+    """``text`` on one line (whitespace runs become one space), at most ``limit`` characters."""
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -34,7 +34,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import ActorError
+from ..guard import GuardedCalls, check_outputs  # noqa: F401  (check_outputs: re-exported)
 
 
 @dataclass(frozen=True)
@@ -196,28 +196,22 @@ class World:
         ``policy(sensors)`` takes a ``(n_inputs,)`` vector and returns
         ``n_outputs`` numbers in [-1, 1] (values outside are clipped). This is
         the only place where the actor is executed: the observer only ever
-        sees the poses it returns. An engine-backed world overrides it.
+        sees the poses it returns. An engine-backed world overrides it (and
+        should call the actor through :class:`robotom.guard.GuardedCalls` too).
         """
         steps = self.steps if steps is None else steps
         k = len(scene)
         traj = np.empty((k, steps + 1, 3))
         traj[:, 0] = scene.starts
-        name = getattr(policy, "name", repr(policy))
-        for i in range(k):
-            pose = scene.starts[i].copy()
-            for t in range(steps):
-                sensors = self.sense(pose, scene.lights[i], scene.traps[i])
-                try:
-                    out = policy(sensors.copy())
-                except ActorError:
-                    raise
-                except Exception as exc:  # the actor is user code: name it
-                    raise ActorError(
-                        f"actor {name} raised {type(exc).__name__}: {exc}"
-                    ) from None
-                out = check_outputs(out, self.n_outputs, name)
-                pose = self.move(pose, out)
-                traj[i, t + 1] = pose
+        # Every call is protected: whatever the actor returns, raises or does
+        # (sys.exit, printing, never returning) ends in an ActorError naming it.
+        with GuardedCalls(policy, self.n_outputs) as call:
+            for i in range(k):
+                pose = scene.starts[i].copy()
+                for t in range(steps):
+                    sensors = self.sense(pose, scene.lights[i], scene.traps[i])
+                    pose = self.move(pose, call(sensors.copy()))
+                    traj[i, t + 1] = pose
         return traj
 
     def describe(self) -> dict[str, Any]:
@@ -241,20 +235,3 @@ def advance(poses: np.ndarray, v: np.ndarray, turn: np.ndarray, dt: float) -> np
     new[..., 1] = poses[..., 1] + v * dt * np.sin(h)
     new[..., 2] = h + turn
     return new
-
-
-def check_outputs(out: Any, n_outputs: int, name: str) -> np.ndarray:
-    """Validate an actor's motor output and clip it to [-1, 1]."""
-    try:
-        arr = np.asarray(out, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ActorError(
-            f"actor {name} returned {type(out).__name__}, expected {n_outputs} numbers"
-        ) from None
-    if arr.shape != (n_outputs,):
-        raise ActorError(
-            f"actor {name} returned {arr.size} values, expected {n_outputs}"
-        )
-    if not np.all(np.isfinite(arr)):
-        raise ActorError(f"actor {name} returned a non-finite output {arr.tolist()}")
-    return np.clip(arr, -1.0, 1.0)
