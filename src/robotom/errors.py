@@ -48,3 +48,9 @@ def check_terminated() -> None:
 
     if _stopped:
         raise KeyboardInterrupt if _stopped[0] == signal.SIGINT else Terminated
+
+
+def one_line(text: str, limit: int = 200) -> str:
+    """``text`` on one line (whitespace runs become one space), at most ``limit`` characters."""
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
