@@ -21,7 +21,7 @@ from robotom.controller import Controller
 from robotom.errors import ActorError, RobotomError
 from robotom.worlds import Scene, make_world
 
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 def assert_one_line_error(result):
