@@ -180,3 +180,29 @@ def test_interrupting_reproduce_ends_every_worker_cleanly_and_a_rerun_resumes(tm
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "out" / "table3.json").is_file()
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc to find orphans")
+@pytest.mark.parametrize("how, status, word", [("ctrl-c", 130, "interrupted"), ("sigterm", 143, "terminated")])
+def test_interrupting_reproduce_on_ray_ends_it_cleanly(tmp_path, how, status, word):
+    pytest.importorskip("ray")
+    cmd = [sys.executable, "-m", "robotom", "reproduce", "--scale", "smoke", "--runs", "12", "--envs", "car,epuck",
+           "--workers", "2", "--executor", "ray", "--out", str(tmp_path / "out")]
+    env = dict(os.environ, RAY_AUTH_MODE="disabled")
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, env=env)
+    first = tmp_path / ".out.partial" / "runs"
+    deadline = time.monotonic() + 120
+    while not any(first.glob("*/run_*/report.json")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.1)  # until Ray is up and runs are finishing
+    if how == "ctrl-c":
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    deadline = time.monotonic() + 20
+    while _session_processes(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _session_processes(proc.pid) == [], "Ray processes left running"
+    assert proc.returncode == status, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == f"robotom: {word}", err
+    assert not (tmp_path / "out").exists()

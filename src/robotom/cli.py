@@ -18,7 +18,7 @@ import click
 import numpy as np
 
 from . import __version__
-from .errors import RobotomError, Terminated, on_stop_signal
+from .errors import RobotomError, Terminated, on_stop_signal, stopped_by
 from .guard import DEFAULT_ACTOR_TIMEOUT
 
 
@@ -173,12 +173,12 @@ class Group(click.Group):
         except OSError as exc:  # a file system that says no where no check could foresee it
             where = f"{exc.filename}: " if exc.filename else ""
             _fail(f"{where}{exc.strerror or exc}")
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:  # Terminated is one; a library may also turn it into a plain one
+            if isinstance(exc, Terminated) or stopped_by() == signal.SIGTERM:
+                click.echo("\nrobotom: terminated", err=True)
+                sys.exit(143)
             click.echo("\nrobotom: interrupted", err=True)
             sys.exit(130)
-        except Terminated:
-            click.echo("\nrobotom: terminated", err=True)
-            sys.exit(143)
         finally:
             for signum, handler in restore.items():
                 signal.signal(signum, handler)

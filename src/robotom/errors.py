@@ -18,11 +18,12 @@ class ActorError(RobotomError):
     """An actor (a controller file or a ``MODULE:NAME`` callable) misbehaved."""
 
 
-class Terminated(BaseException):
+class Terminated(KeyboardInterrupt):
     """SIGTERM, raised where the process is so that everything unwinds (workers, staging folders).
 
-    Not an ``Exception``: like ``KeyboardInterrupt`` it passes through
-    ``except Exception``. :func:`on_sigterm` also records the signal, and
+    A ``KeyboardInterrupt``, so that it passes through ``except Exception``
+    and libraries that stop cleanly on Ctrl-C (Ray's waits) stop cleanly on
+    it too; the command line tells the two apart. :func:`on_stop_signal` also records the signal, and
     :func:`check_terminated` raises it again at the points that must not be
     passed once the process was told to stop (committing a result), in case
     the first raise landed where Python swallows exceptions (a finaliser).
@@ -54,3 +55,8 @@ def one_line(text: str, limit: int = 200) -> str:
     """``text`` on one line (whitespace runs become one space), at most ``limit`` characters."""
     text = " ".join(text.split())
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def stopped_by() -> int | None:
+    """The first stop signal that has come (SIGINT or SIGTERM), or None."""
+    return _stopped[0] if _stopped else None

@@ -266,6 +266,11 @@ def execute_ray(tasks: Sequence[Task], workers: int, address: str | None, progre
         import ray
     except ImportError:
         raise RobotomError("--executor ray needs Ray: pip install 'robotom[ray]'") from None
+    import signal
+    import threading
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    own_sigterm = signal.getsignal(signal.SIGTERM) if main_thread else None
     started = False
     if not ray.is_initialized():
         if address:
@@ -281,6 +286,8 @@ def execute_ray(tasks: Sequence[Task], workers: int, address: str | None, progre
                 object_store_memory=200 * 1024 * 1024,  # not 30 % of memory
             )
         started = True
+        if main_thread and own_sigterm is not None:
+            signal.signal(signal.SIGTERM, own_sigterm)  # ray.init replaces it: SIGTERM stays a clean stop
     try:
         remote = ray.remote(num_cpus=1)(_ray_task)
         order = sorted(range(len(tasks)), key=lambda i: -_expected_cost(tasks[i]))
