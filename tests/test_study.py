@@ -57,6 +57,19 @@ def test_study_command_reports_success_rates(tmp_path):
     assert "| islands/position/eea | " in r.stdout and "3 traj." in r.stdout
 
 
+def test_study_writes_the_same_bytes_for_the_same_arguments(tmp_path):
+    args = ["study", "--env", "car", "--seeds", "2", "--scale", "smoke", "--actor", "helper_actors:seeker"]
+    first = CliRunner().invoke(main, [*args, "--out", str(tmp_path / "a")])
+    second = CliRunner().invoke(main, [*args, "--out", str(tmp_path / "b")])
+    assert first.exit_code == 0 and second.exit_code == 0, first.output
+    for name in ("study.json", "study.md"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    assert first.stdout == second.stdout  # the table; the timings go to standard error
+    assert "s of observer per run" in first.stderr and "seconds" not in (tmp_path / "a" / "study.json").read_text()
+    timings = json.loads((tmp_path / "a" / "timings.json").read_text())
+    assert list(timings) == ["lm/position/eea"] and timings["lm/position/eea"] > 0
+
+
 def test_study_rejects_unknown_strategy():
     r = CliRunner().invoke(main, ["study", "--env", "car", "--strategy", "paper,magic"])
     assert r.exit_code == 2 and "choose from" in r.stderr and "Traceback" not in r.stderr
