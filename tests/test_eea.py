@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from robotom.actors import observe_actor
-from robotom.checkpoint import Checkpoint
-from robotom.eea import HeldoutHook, Hook, Observer, ProgressHook
+
+from robotom.eea import HeldoutHook, Observer
 from robotom.errors import RobotomError
 from robotom.observer_config import ObserverConfig
 from robotom.strategies import Bank
@@ -35,7 +35,6 @@ def test_exploration_finds_more_disagreement_than_random_lights(name, learned_ac
     assert dis > np.quantile(rand, 0.9)
     assert dis > 1.5 * rand.mean()
 
-
 def test_random_exploration_is_the_passive_baseline():
     world = make_world("car")
     obs = Observer(world, ObserverConfig(exploration="random"))
@@ -43,7 +42,6 @@ def test_random_exploration_is_the_passive_baseline():
     u1, _ = obs.explore(models, np.random.default_rng(7))
     u2 = random_placements(world, 1, np.random.default_rng(7))[0]
     np.testing.assert_array_equal(u1, u2)
-
 
 @pytest.mark.parametrize(
     "kw, msg",
@@ -62,7 +60,6 @@ def test_bad_observer_config_fails_when_built(kw, msg):
     with pytest.raises(RobotomError, match=msg):
         ObserverConfig(**kw)
 
-
 def test_heldout_hook_records_the_best_models_error_per_cycle(learned_actor):
     world = make_world("epuck")
     actor, _ = learned_actor("epuck")
@@ -76,7 +73,6 @@ def test_heldout_hook_records_the_best_models_error_per_cycle(learned_actor):
     assert errs == pytest.approx([prediction_error(p, actual).mean() for p in pred], rel=1e-12)
     # Without the hook the loop knows nothing of held-out lights.
     assert "heldout_best" not in Observer(world, cfg).run(observe, np.random.default_rng(2)).history[0]
-
 
 def test_lm_strategy_identifies_a_learned_trap_sensing_actor(learned_actor):
     # The default observer on a budget of seconds: its best model predicts
@@ -92,7 +88,6 @@ def test_lm_strategy_identifies_a_learned_trap_sensing_actor(learned_actor):
     assert err < 0.02 * extent
     assert res.members.size >= 2  # genuinely different models, each fitting the bank
 
-
 def test_cmaes_strategy_without_pycma_says_how_to_install_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "cma", None)  # import cma now raises ImportError
     with pytest.raises(RobotomError, match=r"pip install 'robotom\[cma\]'"):
@@ -102,7 +97,6 @@ def test_cmaes_strategy_without_pycma_says_how_to_install_it(monkeypatch):
 
     r = CliRunner().invoke(main, ["observe", "--env", "car", "--actor", "helper_actors:seeker", "--strategy", "cmaes", "--out", "x"])
     assert r.exit_code == 2 and "pip install 'robotom[cma]'" in r.output and "Traceback" not in r.output
-
 
 def test_observer_learning_reduces_trajectory_error(learned_actor):
     world = make_world("car")

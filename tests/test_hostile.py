@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from robotom import cli
 from robotom.actors import CallableActor, observe_actor
 from robotom.controller import Controller
-from robotom.errors import ActorError, RobotomError
+from robotom.errors import ActorError
 from robotom.worlds import Scene, make_world
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

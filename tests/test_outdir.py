@@ -1,6 +1,5 @@
 """Output folders are transactions: the old complete result or the new complete one, never a mix."""
 
-import json
 import os
 import signal
 import subprocess

@@ -3,7 +3,6 @@
 import json
 
 import numpy as np
-import pytest
 
 from robotom import pipeline, runfolder
 from robotom.config import scale_config
@@ -19,7 +18,6 @@ def test_generators_are_children_of_the_seed():
     assert a["observer"].random() != c["observer"].random()
     d = pipeline.generators(7)
     assert d["actor"].random() != d["observer"].random()
-
 
 def test_run_is_its_phases_chained(tmp_path):
     world = make_world("car")
@@ -39,7 +37,6 @@ def test_run_is_its_phases_chained(tmp_path):
     obs = pipeline.observe(world, actor, 3, config)
     np.testing.assert_array_equal(obs.eea.models, result.models)
     assert obs.report["history"] == whole.report["history"]
-
 
 def test_write_outcome_writes_a_run_folder(tmp_path):
     world = make_world("epuck")

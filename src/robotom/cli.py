@@ -9,105 +9,31 @@ before all the work is done.
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import click
 import numpy as np
 
 from . import __version__
 from .errors import RobotomError, Terminated, on_stop_signal, stopped_by
-from .guard import DEFAULT_ACTOR_TIMEOUT
-
-
-class FiniteFloat(click.ParamType):
-    """A float that must be finite (``nan`` and ``inf`` are refused) and, optionally, in a range."""
-
-    name = "number"
-
-    def __init__(self, min: float | None = None, max: float | None = None, min_open: bool = False) -> None:
-        self.min, self.max, self.min_open = min, max, min_open
-
-    def convert(self, value: Any, param: Any, ctx: Any) -> float:
-        try:
-            v = float(value)
-        except (TypeError, ValueError, OverflowError):
-            self.fail(f"{value!r} is not a number", param, ctx)
-        if not math.isfinite(v):
-            self.fail(f"{value!r} is not a finite number", param, ctx)
-        if self.min is not None and (v < self.min or (self.min_open and v == self.min)):
-            self.fail(f"{value!r} must be {'above' if self.min_open else 'at least'} {self.min:g}", param, ctx)
-        if self.max is not None and v > self.max:
-            self.fail(f"{value!r} must be at most {self.max:g}", param, ctx)
-        return v
-
-
-FINITE = FiniteFloat()
-ACTOR_TIMEOUT = click.option("--actor-timeout", type=FiniteFloat(min=0, min_open=True), default=DEFAULT_ACTOR_TIMEOUT, show_default=True, metavar="S", help="Seconds one call of a MODULE:NAME actor may take before the run stops.")
-#: cm: how far from the origin a light, trap or start may be put (a plane of 10 km)
-COORDINATE = FiniteFloat(min=-1e6, max=1e6)
-
-
-# -- choices that come from the registries --------------------------------
-def _strategy_names() -> Sequence[str]:
-    from .strategies import strategy_names
-
-    return strategy_names()
-
-
-def _metric_names() -> Sequence[str]:
-    from .rollout import ALL_METRICS
-
-    return ALL_METRICS
-
-
-def _exploration_names() -> Sequence[str]:
-    from .observer_config import EXPLORATIONS
-
-    return EXPLORATIONS
-
-
-def _scale_names() -> Sequence[str]:
-    from .config import SCALES
-
-    return SCALES
-
-
-class RegistryChoice(click.Choice):
-    """A ``click.Choice`` whose choices are read from a registry when needed.
-
-    So a strategy registered after this module was imported (by a user's
-    code that then calls :func:`main`) is a valid ``--strategy``.
-    """
-
-    def __init__(self, source: Callable[[], Sequence[str]]) -> None:
-        self._source = source
-        super().__init__((), case_sensitive=True)
-
-    @property  # type: ignore[override]
-    def choices(self) -> Sequence[str]:
-        return tuple(self._source())
-
-    @choices.setter
-    def choices(self, value: Sequence[str]) -> None:  # click.Choice sets it once
-        pass
-
-
-class StrategyOption(click.Option):
-    """``--strategy``: its help lists every registered strategy with its description."""
-
-    def get_help_record(self, ctx: click.Context) -> tuple[str, str] | None:
-        from .strategies import DEFAULT_STRATEGY, STRATEGIES
-
-        parts = "; ".join(f"'{n}' {s.description}" for n, s in STRATEGIES.items())
-        self.help = f"{self.help_prefix}: {parts}. [default: {DEFAULT_STRATEGY}]"
-        return super().get_help_record(ctx)
-
-    help_prefix = "Observer search"
-SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Root seed (one integer).")
-ENV = click.option("--env", "env", required=True, metavar="ENV", help="World: car, car-trap or epuck (or a registered one).")
+from .cli_options import (
+    ACTOR_TIMEOUT,
+    COORDINATE,
+    ENV,
+    EXPLORATION,
+    ITERATIONS,
+    METRIC,
+    SCALE,
+    SEED,
+    STRATEGY,
+    FiniteFloat,
+    choices_of,
+    exploration_names,
+    metric_names,
+    strategy_names,
+)
 
 
 def _world(name: str):
@@ -220,13 +146,6 @@ def _configure(scale: str, env: str, strategy: str | None = None, **observer: An
     return configure(scale_config(scale, env), strategy, **observer)
 
 
-METRIC = click.option("--metric", type=RegistryChoice(_metric_names), default=None, help="How models are compared with the actor's trajectories: 'delta' is the paper's per-step dx, dy of free-running models (Figure 3); 'position' compares positions at equal times; 'blend' adds both; 'onestep' puts the model at each observed pose and compares its next pose. [default: position]")
-STRATEGY = click.option("--strategy", cls=StrategyOption, type=RegistryChoice(_strategy_names), default=None)
-ITERATIONS = click.option("--iterations", type=click.IntRange(min=1), default=None, help="Strategy lm: Levenberg-Marquardt iterations per EEA cycle. [default: the scale's]")
-EXPLORATION = click.option("--exploration", type=RegistryChoice(_exploration_names), default=None, help="Next light: where the models disagree most (eea) or at random. [default: eea]")
-SCALE = click.option("--scale", type=RegistryChoice(_scale_names), default="quick", show_default=True, help="smoke: seconds, learns little; quick: the default; paper: the paper's sizes.")
-
-
 @main.command()
 @ENV
 @SEED
@@ -325,28 +244,12 @@ def simulate(env: str, spec: str, actor_timeout: float, light: tuple[float, floa
     click.echo("\n".join(lines))
 
 
-def _choices(source: Callable[[], Sequence[str]]):
-    """Callback for a comma-separated list of names from a registry."""
-
-    def convert(ctx: Any, param: Any, value: str | None) -> list[str] | None:
-        if value is None:
-            return None
-        allowed = tuple(source())
-        items = [v.strip() for v in value.split(",") if v.strip()]
-        bad = [v for v in items if v not in allowed]
-        if bad or not items:
-            raise click.BadParameter(f"{value!r}: choose from {', '.join(allowed)} (comma-separated)")
-        return items
-
-    return convert
-
-
 @main.command()
 @ENV
 @click.option("--seeds", type=click.IntRange(min=1, max=10000), default=20, show_default=True, help="Observer runs (seeds 0..N-1).")
-@click.option("--strategy", default=None, callback=_choices(_strategy_names), help="Comma-separated strategies to compare. [default: the default strategy]")
-@click.option("--metric", default=None, callback=_choices(_metric_names), help="Comma-separated trajectory distances to compare.")
-@click.option("--exploration", default=None, callback=_choices(_exploration_names), help="Comma-separated: eea, random.")
+@click.option("--strategy", default=None, callback=choices_of(strategy_names), help="Comma-separated strategies to compare. [default: the default strategy]")
+@click.option("--metric", default=None, callback=choices_of(metric_names), help="Comma-separated trajectory distances to compare.")
+@click.option("--exploration", default=None, callback=choices_of(exploration_names), help="Comma-separated: eea, random.")
 @click.option("--actor", "actor_spec", default=None, metavar="SPEC", help="A fixed actor (file or MODULE:NAME). [default: each seed's learned actor, as `run` makes it]")
 @ACTOR_TIMEOUT
 @click.option("--threshold", type=FiniteFloat(min=0, min_open=True), default=0.1, show_default=True, help="Success: best model's held-out error at most this fraction of the actor's path extent.")

@@ -34,7 +34,6 @@ Ctrl-C and SIGTERM end the workers too.
 from __future__ import annotations
 
 import json
-import math
 import os
 import zlib
 from dataclasses import dataclass
@@ -46,18 +45,17 @@ import numpy as np
 from . import runfolder
 from .config import configure, scale_config
 from .errors import RobotomError
-from .exploitation import STRATEGIES as STRATEGY_KEYS  # the exploitation strategies' keys
+from .executors import execute_local, execute_ray
 from .io import atomic_write_json, atomic_write_text, to_json
 from .progress import Progress
-
-#: Table 3 of the paper: mean exploitation error +- standard error, 5 runs.
-PAPER_TABLE3: dict[str, dict[str, Any]] = {
-    "car": {"label": "PhysX", "straight_line": [5.93, 0.54], "tom_single": [3.87, 0.69], "tom_ensemble": [1.10, 0.28]},
-    "car-trap": {"label": "PhysX with Trap Sensors", "straight_line": [18.21, 2.60], "tom_single": [18.29, 2.72], "tom_ensemble": [11.97, 2.24]},
-    "epuck": {"label": "EnKi", "straight_line": [10.75, 1.26], "tom_single": [0.89, 0.30], "tom_ensemble": [29.08, 5.75]},
-}
-
-
+from .tables import (  # noqa: F401  (re-exported: the tables are part of what reproduce makes)
+    PAPER_TABLE3,
+    active_vs_passive,
+    active_vs_passive_markdown,
+    table3,
+    table3_csv,
+    table3_markdown,
+)
 
 @dataclass(frozen=True)
 class Task:
@@ -161,59 +159,6 @@ def run_task(task: Task) -> dict[str, Any]:
     return json.loads(report_path.read_text())
 
 
-# -- executors -------------------------------------------------------------
-def _init_worker() -> None:
-    """Set up a worker process: one Numba thread, and no life of its own.
-
-    Ctrl-C reaches every process of the terminal's group: the workers
-    ignore it and the main process ends them (no tracebacks from workers).
-    On Linux a worker also dies with its parent, whatever killed the parent.
-    """
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    _die_with_parent()
-    import numba
-
-    numba.set_num_threads(1)  # one process per core
-
-
-def _die_with_parent() -> None:
-    try:
-        import ctypes
-        import signal
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
-        if os.getppid() == 1:  # the parent died before prctl took effect
-            os._exit(1)
-    except (OSError, AttributeError):  # not Linux: Ctrl-C and SIGTERM still end the workers
-        pass
-
-
-class _IgnoreInterrupts:
-    """Ctrl-C ignored while worker processes start, so that they start ignoring it.
-
-    Ignored signals stay ignored across ``exec``: a worker being spawned
-    when Ctrl-C comes does not print a traceback of its own.
-    """
-
-    def __enter__(self) -> None:
-        import signal
-        import threading
-
-        self.old = None
-        if threading.current_thread() is threading.main_thread():
-            self.old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-    def __exit__(self, *exc: Any) -> None:
-        import signal
-
-        if self.old is not None:
-            signal.signal(signal.SIGINT, self.old)
-
-
 def _expected_cost(task: Task) -> float:
     """The run's work as its strategy estimates it (model-steps), to schedule the longest first."""
     from .controller import layer_sizes, n_params
@@ -223,207 +168,6 @@ def _expected_cost(task: Task) -> float:
     world = make_world(task.env)
     n_w = n_params(layer_sizes(world.n_inputs, obs.hidden, world.n_outputs))
     return obs.search.cost(obs, world, n_w)
-
-
-def execute_local(tasks: Sequence[Task], workers: int, progress: Progress | None) -> list[dict[str, Any]]:
-    """Run tasks in a local process pool (in this process when ``workers`` is 1)."""
-    results: list[dict[str, Any] | None] = [None] * len(tasks)
-    if progress is not None:
-        progress("runs", 0, len(tasks))
-    if workers <= 1:
-        for i, t in enumerate(tasks):
-            results[i] = run_task(t)
-            if progress is not None:
-                progress("runs", i + 1, len(tasks))
-        return results  # type: ignore[return-value]
-    import concurrent.futures as cf
-    import multiprocessing as mp
-
-    ctx = mp.get_context("spawn")
-    # The longest runs first, so that no worker is left alone with one at the end.
-    order = sorted(range(len(tasks)), key=lambda i: -_expected_cost(tasks[i]))
-    pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=_init_worker)
-    try:
-        with _IgnoreInterrupts():
-            futures = {pool.submit(run_task, tasks[i]): i for i in order}
-        for done, fut in enumerate(cf.as_completed(futures), start=1):
-            results[futures[fut]] = fut.result()
-            if progress is not None:
-                progress("runs", done, len(tasks))
-    except BaseException:
-        # Interrupted, terminated or failed: end every worker now, not after its run.
-        for proc in list(getattr(pool, "_processes", {}).values()):
-            proc.kill()
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
-    return results  # type: ignore[return-value]
-
-
-def execute_ray(tasks: Sequence[Task], workers: int, address: str | None, progress: Progress | None) -> list[dict[str, Any]]:
-    """Run tasks as Ray tasks, on a new local instance or the cluster at ``address``."""
-    try:
-        import ray
-    except ImportError:
-        raise RobotomError("--executor ray needs Ray: pip install 'robotom[ray]'") from None
-    import signal
-    import threading
-
-    main_thread = threading.current_thread() is threading.main_thread()
-    own_sigterm = signal.getsignal(signal.SIGTERM) if main_thread else None
-    started = False
-    if not ray.is_initialized():
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            import os
-
-            os.environ.setdefault("RAY_AUTH_MODE", "disabled")  # no token written under the home folder
-            ray.init(
-                num_cpus=workers,
-                include_dashboard=False,
-                log_to_driver=False,
-                object_store_memory=200 * 1024 * 1024,  # not 30 % of memory
-            )
-        started = True
-        if main_thread and own_sigterm is not None:
-            signal.signal(signal.SIGTERM, own_sigterm)  # ray.init replaces it: SIGTERM stays a clean stop
-    try:
-        remote = ray.remote(num_cpus=1)(_ray_task)
-        order = sorted(range(len(tasks)), key=lambda i: -_expected_cost(tasks[i]))
-        refs = [None] * len(tasks)
-        for i in order:
-            refs[i] = remote.remote(tasks[i])
-        index = {r: i for i, r in enumerate(refs)}
-        results: list[dict[str, Any] | None] = [None] * len(tasks)
-        pending = list(refs)
-        if progress is not None:
-            progress("runs", 0, len(tasks))
-        try:
-            while pending:
-                ready, pending = ray.wait(pending, num_returns=1)
-                results[index[ready[0]]] = ray.get(ready[0])
-                if progress is not None:
-                    progress("runs", len(tasks) - len(pending), len(tasks))
-        except BaseException:
-            for ref in pending:  # on a cluster that outlives us: stop our tasks there too
-                try:
-                    ray.cancel(ref, force=True)
-                except Exception:
-                    pass
-            raise
-        return results  # type: ignore[return-value]
-    finally:
-        if started:
-            ray.shutdown()
-
-
-def _ray_task(task: Task) -> dict[str, Any]:
-    _init_worker()
-    return run_task(task)
-
-
-# -- tables ----------------------------------------------------------------
-def _mean_se(values: Sequence[float]) -> tuple[float, float]:
-    v = np.asarray(values, dtype=float)
-    se = float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else float("nan")
-    return float(v.mean()), se
-
-
-def table3(reports: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
-    """Mean and standard error over runs, beside the paper's cells and ratios."""
-    out: dict[str, Any] = {}
-    for env, runs in reports.items():
-        row: dict[str, Any] = {}
-        for k in STRATEGY_KEYS:
-            per_run = [r["errors"][k]["mean"] for r in runs]
-            m, se = _mean_se(per_run)
-            row[k] = {"mean": m, "se": None if math.isnan(se) else se, "runs": per_run}
-        sle = row["straight_line"]["mean"]
-        row["ratio"] = {k: row[k]["mean"] / sle for k in ("tom_single", "tom_ensemble")}
-        paper = PAPER_TABLE3.get(env)
-        if paper is not None:
-            row["paper"] = {k: {"mean": paper[k][0], "se": paper[k][1]} for k in STRATEGY_KEYS}
-            row["paper"]["label"] = paper["label"]
-            row["paper"]["ratio"] = {k: paper[k][0] / paper["straight_line"][0] for k in ("tom_single", "tom_ensemble")}
-        out[env] = row
-    return out
-
-
-def _cell(c: dict[str, Any]) -> str:
-    return f"{c['mean']:.2f} ± {c['se']:.2f}" if c.get("se") is not None else f"{c['mean']:.2f}"
-
-
-def table3_markdown(t: dict[str, Any]) -> str:
-    lines = [
-        "| world (paper's) | runs | straight line | ToM single | ToM ensemble | single/SLE | ensemble/SLE | paper: straight line | paper: single | paper: ensemble | paper: single/SLE | paper: ensemble/SLE |",
-        "|" + "---|" * 12,
-    ]
-    for env, row in t.items():
-        p = row.get("paper")
-        ours = " | ".join(_cell(row[k]) for k in STRATEGY_KEYS)
-        ratios = f"{row['ratio']['tom_single']:.2f} | {row['ratio']['tom_ensemble']:.2f}"
-        if p:
-            theirs = " | ".join(_cell(p[k]) for k in STRATEGY_KEYS)
-            pr = f"{p['ratio']['tom_single']:.3g} | {p['ratio']['tom_ensemble']:.2g}"
-            label = f"{env} ({p['label']})"
-        else:
-            theirs, pr, label = "- | - | -", "- | -", env
-        lines.append(f"| {label} | {len(row['straight_line']['runs'])} | {ours} | {ratios} | {theirs} | {pr} |")
-    lines.append("")
-    lines.append("Mean closest approach of the actor to the trap over 100 trap angles (cm), mean ± standard error over runs.")
-    return "\n".join(lines)
-
-
-def table3_csv(t: dict[str, Any]) -> str:
-    rows = ["world,source,strategy,mean,se,ratio_to_straight_line,runs"]
-    for env, row in t.items():
-        for k in STRATEGY_KEYS:
-            ratio = 1.0 if k == "straight_line" else row["ratio"][k]
-            se = "" if row[k]["se"] is None else f"{row[k]['se']:.6g}"
-            runs = ";".join(f"{v:.6g}" for v in row[k]["runs"])
-            rows.append(f"{env},robotom,{k},{row[k]['mean']:.6g},{se},{ratio:.6g},{runs}")
-            if "paper" in row:
-                p = row["paper"]
-                pr = 1.0 if k == "straight_line" else p["ratio"][k]
-                rows.append(f"{env},paper,{k},{p[k]['mean']:.6g},{p[k]['se']:.6g},{pr:.6g},")
-    return "\n".join(rows) + "\n"
-
-
-def active_vs_passive(reports: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
-    """Held-out error of the best model against bank size, EEA vs random.
-
-    ``target`` is the worse of the two final mean errors; ``needed`` is, for
-    each placement, the smallest bank whose mean error reaches it.
-    """
-    out: dict[str, Any] = {}
-    for env, runs in reports.items():
-        curves = {}
-        for name, get in (("eea", lambda r: r["history"]), ("random", lambda r: r["random"]["history"])):
-            per_run = np.array([[h["heldout_best"] for h in get(r)] for r in runs])
-            curves[name] = {
-                "trajectories": [h["trajectories"] for h in get(runs[0])],
-                "mean": per_run.mean(axis=0).tolist(),
-                "min": per_run.min(axis=0).tolist(),
-                "max": per_run.max(axis=0).tolist(),
-            }
-        target = max(curves["eea"]["mean"][-1], curves["random"]["mean"][-1])
-        needed = {}
-        for name, c in curves.items():
-            hit = [n for n, m in zip(c["trajectories"], c["mean"]) if m <= target + 1e-12]
-            needed[name] = hit[0] if hit else None
-        out[env] = {"curves": curves, "target_cm": target, "needed": needed}
-    return out
-
-
-def active_vs_passive_markdown(a: dict[str, Any]) -> str:
-    lines = ["| world | final held-out error, EEA (cm) | random (cm) | trajectories to reach the worse of the two: EEA | random |", "|---|---|---|---|---|"]
-    for env, row in a.items():
-        c = row["curves"]
-        lines.append(
-            f"| {env} | {c['eea']['mean'][-1]:.2f} | {c['random']['mean'][-1]:.2f} | {row['needed']['eea']} | {row['needed']['random']} |"
-        )
-    return "\n".join(lines)
 
 
 # -- the command -----------------------------------------------------------
@@ -471,9 +215,9 @@ def reproduce(
         for t in tasks:  # and so does a DIR that holds another configuration's runs
             check_finished(t, place.path)
         if executor == "ray":
-            results = execute_ray(tasks, workers, address, progress)
+            results = execute_ray(run_task, tasks, workers, address, progress, _expected_cost)
         else:
-            results = execute_local(tasks, workers, progress)
+            results = execute_local(run_task, tasks, workers, progress, _expected_cost)
         reports: dict[str, list[dict[str, Any]]] = {env: [] for env in envs}
         for t, r in zip(tasks, results):
             reports[t.env].append(r)
