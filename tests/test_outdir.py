@@ -25,11 +25,11 @@ def snapshot(folder):
 def test_a_committed_result_replaces_the_old_one_whole(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
-    (out / "old.txt").write_text("old")
+    (out / "report.json").write_text("old")
     with Output(out) as o:
         s = o.stage()
         (s / "new.txt").write_text("new")
-        assert snapshot(out) == {"old.txt": b"old"}  # nothing is in place before the commit
+        assert snapshot(out) == {"report.json": b"old"}  # nothing is in place before the commit
         o.commit(s)
     assert snapshot(out) == {"new.txt": b"new"}
     assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "out"]
@@ -46,6 +46,37 @@ def test_a_failure_before_the_commit_leaves_the_old_result_and_no_staging(tmp_pa
             raise OSError(28, "No space left on device")
     assert snapshot(out) == {"report.json": b"{}"}
     assert [p.name for p in tmp_path.iterdir() if "staging" in p.name] == []
+
+
+def test_a_folder_of_other_files_is_refused_not_emptied(tmp_path, monkeypatch):
+    docs = tmp_path / "documents"
+    docs.mkdir()
+    (docs / "thesis.tex").write_text("precious")
+    with pytest.raises(RobotomError, match="not a robotom result"):
+        with Output(docs):
+            pass
+    r = CliRunner().invoke(main, ["run", "--env", "car", "--scale", "smoke", "--out", str(docs)])
+    assert r.exit_code == 2 and "not a robotom result" in r.stderr
+    assert snapshot(docs) == {"thesis.tex": b"precious"}
+    monkeypatch.chdir(docs)
+    for here in (".", str(tmp_path)):
+        with pytest.raises(RobotomError, match="current folder"):
+            with Output(here):
+                pass
+    # An empty folder, or one holding an earlier result, is fine.
+    (tmp_path / "empty").mkdir()
+    with Output(tmp_path / "empty"):
+        pass
+
+
+def test_a_link_to_a_folder_writes_the_folder(tmp_path):
+    (tmp_path / "real").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "real")
+    with Output(tmp_path / "link") as o:
+        s = o.stage()
+        (s / "report.json").write_text("{}")
+        o.commit(s)
+    assert (tmp_path / "link").is_symlink() and (tmp_path / "real" / "report.json").is_file()
 
 
 def test_a_second_writer_is_refused(tmp_path):

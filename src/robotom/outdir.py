@@ -82,7 +82,7 @@ class Output:
         if not text.strip():
             raise RobotomError(f"{what} is empty: name the folder to write into")
         self.what = what
-        self.path = Path(os.path.abspath(text))
+        self.path = Path(os.path.realpath(text))  # a link to a folder: the folder
         if self.path.parent == self.path:
             raise RobotomError(f"{what} {text!r}: cannot write a result in place of the root folder")
         self.parent = self.path.parent
@@ -108,10 +108,23 @@ class Output:
 
     # -- checks, lock, repair ------------------------------------------------
     def check(self) -> None:
-        """The place can hold a result: a folder or nothing, in a folder that can be created and written."""
+        """The place can hold a result: nothing yet, an empty folder or an earlier robotom result,
+        in a folder that can be created and written.
+
+        A result replaces its folder whole, so a folder with other files in
+        it (a user's documents, the current folder) is refused, not emptied.
+        """
         p = self.path
         if p.exists() and not p.is_dir():
             raise RobotomError(f"{self.what} {p} exists and is not a folder")
+        cwd = Path(os.getcwd()).resolve()
+        if p == cwd or p in cwd.parents:
+            raise RobotomError(f"{self.what} {p} is the current folder or holds it; name a folder inside it")
+        if p.is_dir() and any(p.iterdir()) and not _is_result(p):
+            raise RobotomError(
+                f"{self.what} {p} holds files that are not a robotom result, and a result replaces its folder "
+                "whole; use a new or empty folder"
+            )
         anc = self.parent
         while not anc.exists():
             anc = anc.parent
@@ -214,6 +227,14 @@ class Output:
         _fsync_dir(self.parent)
         if staged in self._staged:
             self._staged.remove(staged)
+
+
+#: files that mark a folder as a robotom result (run/observe, study, reproduce)
+RESULT_MARKERS = ("report.json", "study.json", "table3.json")
+
+
+def _is_result(folder: Path) -> bool:
+    return any((folder / m).is_file() for m in RESULT_MARKERS)
 
 
 def _umask() -> int:
