@@ -164,11 +164,12 @@ def execute_ray(
                 if progress is not None:
                     progress("runs", len(tasks) - len(pending), len(tasks))
         except BaseException:
-            for ref in pending:  # on a cluster that outlives us: stop our tasks there too
-                try:
-                    ray.cancel(ref, force=True)
-                except Exception:
-                    pass
+            if not started:  # on a cluster that outlives us: stop our tasks there too
+                for ref in pending:  # (a local instance is shut down below, tasks and all)
+                    try:
+                        ray.cancel(ref, force=True)
+                    except Exception:
+                        pass
             raise
         return results
     finally:
