@@ -109,3 +109,19 @@ def sleeps_forever(sensors):
 def prints(sensors):
     print("actor says hello")  # must go to standard error, not into simulate's CSV
     return [0.6, 0.0]
+
+
+def fd_writer(sensors):
+    """Writes to file descriptor 1 itself, and from a thread, as C code or a logger might."""
+    import os
+    import threading
+
+    os.write(1, b"junk on fd 1\n")
+    t = threading.Thread(target=lambda: print("thread spam"))
+    t.start()
+    t.join()
+    return [0.5, 0.0]
+
+
+def control_chars(sensors):
+    raise RuntimeError("bad\x00byte \x1b[31mred\x1b[0m")

@@ -1,6 +1,7 @@
 """The command line: outputs users rely on, and every error path."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -93,7 +94,7 @@ def test_mismatched_controller_file(tmp_path):
         (["run", "--env", "car", "--scale", "huge", "--out", "x"], "--scale"),
         (["run", "--env", "car"], "--out"),
         (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--trajectories", "0", "--out", "x"], "--trajectories"),
-        (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--trajectories", "5", "--generations", "3", "--out", "x"], "generations must be at least"),
+        (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--strategy", "paper", "--trajectories", "5", "--generations", "3", "--out", "x"], "generations (3) must be at least the number of trajectories (5)"),
         (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--metric", "l7", "--out", "x"], "--metric"),
     ],
 )
@@ -277,3 +278,50 @@ def test_the_actor_timeout_must_be_a_positive_finite_number(value):
     r = invoke("simulate", "--env", "car", "--controller", "helper_actors:seeker", "--light", 40, 0, "--actor-timeout", value)
     assert_clean_error(r, "--actor-timeout")
     assert r.stdout == ""
+
+
+def test_simulate_stdout_is_the_csv_whatever_the_actor_writes_to_file_descriptor_1():
+    r = subprocess.run([sys.executable, "-m", "robotom", "simulate", "--env", "car", "--controller", "helper_actors:fd_writer",
+                        "--light", "30", "10", "--steps", "3"], capture_output=True, text=True,
+                       env=dict(os.environ, PYTHONPATH=os.path.dirname(__file__) + os.pathsep + os.environ.get("PYTHONPATH", "")))
+    assert r.returncode == 0, r.stderr
+    rows = r.stdout.splitlines()
+    assert rows[0] == "t,x,y,heading" and len(rows) == 5, r.stdout
+    assert "junk on fd 1" in r.stderr and "thread spam" in r.stderr
+
+
+def test_a_fifo_or_device_as_a_controller_file_is_refused_not_waited_on(tmp_path):
+    fifo = tmp_path / "actor.json"
+    os.mkfifo(fifo)
+    for spec, fragment in ((str(fifo), "not a regular file"), ("/dev/zero", "expected a controller file")):
+        r = invoke("simulate", "--env", "car", "--controller", spec, "--light", 30, 10)
+        assert_clean_error(r, fragment)
+
+
+def test_plain_robotom_shows_the_help():
+    r = subprocess.run([sys.executable, "-m", "robotom"], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.startswith("Usage: robotom") and "Commands:" in r.stdout and r.stderr == ""
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["study", "--env", "car", "--strategy", "lm,lm"], "names lm more than once"),
+        (["study", "--env", "car", "--metric", "position,,position"], "names position more than once"),
+        (["reproduce", "--envs", "car,car", "--scale", "smoke"], "names a world twice"),
+        (["reproduce", "--envs", "car", "--executor", "ray", "--address", "127.0.0.1:1", "--scale", "smoke"],
+         "no Ray cluster answers there"),
+        (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--iterations", str(10**7)], "--iterations"),
+        (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--generations", str(10**10)], "--generations"),
+        (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--actor-timeout", "1e30"], "--actor-timeout"),
+        (["run", "--env", "car", "--seed", str(2**64)], "--seed"),
+        (["observe", "--env", "car", "--actor", "helper_actors:control_chars"], "bad\\x00byte \\x1b[31mred"),
+    ],
+)
+def test_more_bad_input_gets_one_line(args, fragment, tmp_path):
+    if args[0] == "study" or "--out" not in args:
+        args = [*args, "--out", str(tmp_path / "out")]
+    r = invoke(*args)
+    assert_clean_error(r, fragment)
+    assert len(r.stderr.strip().splitlines()) == 1 and "\x1b" not in r.stderr and "\x00" not in r.stderr
+    assert not (tmp_path / "out").exists()

@@ -1,6 +1,7 @@
 """Output folders are transactions: the old complete result or the new complete one, never a mix."""
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -13,6 +14,7 @@ from click.testing import CliRunner
 
 from robotom.cli import main
 from robotom.errors import RobotomError
+from robotom import __version__
 from robotom.outdir import Output
 
 
@@ -31,8 +33,8 @@ def test_a_committed_result_replaces_the_old_one_whole(tmp_path):
         (s / "new.txt").write_text("new")
         assert snapshot(out) == {"report.json": b"old"}  # nothing is in place before the commit
         o.commit(s)
-    assert snapshot(out) == {"new.txt": b"new"}
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "out"]
+    assert snapshot(out) == {"new.txt": b"new", ".robotom-result": b'{"result": "run", "version": "%s"}\n' % __version__.encode()}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no staging, no lock file left
 
 
 def test_a_failure_before_the_commit_leaves_the_old_result_and_no_staging(tmp_path):
@@ -69,6 +71,40 @@ def test_a_folder_of_other_files_is_refused_not_emptied(tmp_path, monkeypatch):
         pass
 
 
+@pytest.mark.parametrize(
+    "files, kind, fragment",
+    [
+        ({"report.json": "{}", "thesis.tex": "x"}, "run", "robotom did not write there (thesis.tex)"),
+        ({"report.json": "{}", "notes.txt": "x"}, "run", "(notes.txt)"),
+        ({"table3.json": "{}", "runs/car/run_00/report.json": "{}"}, "run", "holds a reproduce result, not a run one"),
+        ({"report.json": "{}"}, "study", "holds a run result, not a study one"),
+        ({".robotom-result": '{"result": "study"}', "study.json": "{}"}, "reproduce", "holds a study result"),
+    ],
+)
+def test_a_result_of_another_kind_or_with_other_files_is_refused(tmp_path, files, kind, fragment):
+    out = tmp_path / "out"
+    for name, text in files.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text(text)
+    before = snapshot(out)
+    with pytest.raises(RobotomError, match=re.escape(fragment)):
+        with Output(out, kind):
+            pass
+    assert snapshot(out) == before
+
+
+def test_a_refused_or_failed_command_leaves_nothing_behind(tmp_path):
+    deep = tmp_path / "new" / "a" / "b" / "c"
+    r = CliRunner().invoke(main, ["observe", "--env", "car", "--actor", "helper_actors:raises", "--scale", "smoke",
+                                  "--out", str(deep)])
+    assert r.exit_code == 2
+    assert list(tmp_path.iterdir()) == []  # not the folders above it, not a lock file
+    bad = tmp_path / "odd\nname"
+    bad.write_text("a file")
+    r = CliRunner().invoke(main, ["run", "--env", "car", "--scale", "smoke", "--out", str(bad / "sub")])
+    assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1 and "odd\\nname" in r.stderr
+
+
 def test_a_link_to_a_folder_writes_the_folder(tmp_path):
     (tmp_path / "real").mkdir()
     (tmp_path / "link").symlink_to(tmp_path / "real")
@@ -90,13 +126,22 @@ def test_a_second_writer_is_refused(tmp_path):
 
 def test_a_swap_killed_half_way_is_repaired(tmp_path):
     # Killed between "old aside" and "new in place" (systems without an atomic exchange).
-    (tmp_path / ".out.old").mkdir()
-    (tmp_path / ".out.old" / "report.json").write_text("old")
-    (tmp_path / ".out.staging-abc").mkdir()  # a staging folder a killed process left
+    (tmp_path / ".out.robotom-old").mkdir()
+    (tmp_path / ".out.robotom-old" / "report.json").write_text("old")
+    (tmp_path / ".out.robotom-staging-abc").mkdir()  # a staging folder a killed process left
+    (tmp_path / ".out.old").mkdir()  # a user's folder that only looks like robotom's
     with Output(tmp_path / "out"):
         pass
     assert snapshot(tmp_path / "out") == {"report.json": b"old"}
-    assert not (tmp_path / ".out.staging-abc").exists() and not (tmp_path / ".out.old").exists()
+    assert not (tmp_path / ".out.robotom-staging-abc").exists() and not (tmp_path / ".out.robotom-old").exists()
+    assert (tmp_path / ".out.old").is_dir()
+
+
+def test_glob_characters_in_the_name_touch_no_other_folder(tmp_path):
+    (tmp_path / ".victim.robotom-staging-abc").mkdir()  # another command's staging folder
+    with Output(tmp_path / "*"):
+        pass
+    assert (tmp_path / ".victim.robotom-staging-abc").is_dir()
 
 
 @pytest.mark.parametrize(
@@ -190,7 +235,7 @@ def test_killed_at_random_moments_out_is_untouched_or_complete(tmp_path, command
     # Finally one that is not killed: it resumes what the killed ones did and ends with the uninterrupted result.
     subprocess.run(_cli(*base, *new_args, "--out", out), check=True, capture_output=True, env=env)
     assert snapshot(out) == new
-    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".out.") and p.name != ".out.lock"] == []
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".out.")] == []
 
 
 def test_two_writers_on_one_out_the_second_is_refused(tmp_path):
@@ -201,7 +246,7 @@ def test_two_writers_on_one_out_the_second_is_refused(tmp_path):
     try:
         import fcntl
 
-        lock = tmp_path / ".out.lock"
+        lock = tmp_path / ".out.robotom-lock"
         deadline = time.monotonic() + 60
         held = False
         while time.monotonic() < deadline and not held and first.poll() is None:

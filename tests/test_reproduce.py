@@ -77,6 +77,21 @@ def test_finished_runs_are_skipped_and_missing_ones_redone(smoke, tmp_path):
     assert (tmp_path / "runs/car/run_01/report.json").read_bytes() == (out / "runs/car/run_01/report.json").read_bytes()
 
 
+def test_a_smaller_reproduce_keeps_exactly_its_runs_and_a_world_named_twice_is_refused(smoke, tmp_path):
+    out, _ = smoke
+    import shutil
+
+    shutil.copytree(out, tmp_path / "d")
+    rp.reproduce(tmp_path / "d", ["car"], runs=1, scale="smoke", figures=False)
+    assert sorted(p.name for p in (tmp_path / "d" / "runs").iterdir()) == ["car"]
+    assert sorted(p.name for p in (tmp_path / "d" / "runs" / "car").iterdir()) == ["run_00"]
+    assert json.loads((tmp_path / "d" / "table3.json").read_text())["car"]["straight_line"]["runs"] == [
+        json.loads((out / "table3.json").read_text())["car"]["straight_line"]["runs"][0]]
+    with pytest.raises(RobotomError, match="names a world twice"):
+        rp.reproduce(tmp_path / "e", ["car", "car"], runs=1, scale="smoke", figures=False)
+    assert not (tmp_path / "e").exists()
+
+
 def test_finished_runs_of_another_configuration_are_refused_not_mixed_in(smoke):
     out, _ = smoke
     before = (out / "table3.json").read_bytes()
@@ -84,6 +99,7 @@ def test_finished_runs_of_another_configuration_are_refused_not_mixed_in(smoke):
         with pytest.raises(RobotomError, match="another scale, strategy, metric or seed"):
             rp.reproduce(out, ["car"], runs=1, scale="smoke", figures=False, **kw)
     assert (out / "table3.json").read_bytes() == before  # nothing rewritten
+    assert not any(p.name.endswith("robotom-partial") for p in out.parent.iterdir())  # no work begun
 
 
 def test_a_run_killed_part_way_resumes_to_the_same_result(tmp_path):
@@ -91,7 +107,7 @@ def test_a_run_killed_part_way_resumes_to_the_same_result(tmp_path):
            "--envs", "car", "--workers", "1"]
     proc = subprocess.Popen(cmd + ["--out", str(tmp_path / "killed")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     # The work goes on beside DIR; DIR appears only when complete.
-    ckpt = tmp_path / ".killed.partial/checkpoints/car/run_00/eea.ckpt.npz"
+    ckpt = tmp_path / ".killed.robotom-partial/checkpoints/car/run_00/eea.ckpt.npz"
     deadline = time.monotonic() + 120
     while not ckpt.exists() and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.02)
@@ -99,9 +115,9 @@ def test_a_run_killed_part_way_resumes_to_the_same_result(tmp_path):
     proc.wait()
     assert ckpt.exists(), "no checkpoint appeared before the kill"
     assert not (tmp_path / "killed").exists()
-    assert not (tmp_path / ".killed.partial/runs/car/run_00/report.json").exists()
+    assert not (tmp_path / ".killed.robotom-partial/runs/car/run_00/report.json").exists()
     subprocess.run(cmd + ["--out", str(tmp_path / "killed")], check=True, capture_output=True)
-    assert not ckpt.exists() and not (tmp_path / ".killed.partial").exists()  # cleaned up once finished
+    assert not ckpt.exists() and not (tmp_path / ".killed.robotom-partial").exists()  # cleaned up once finished
     assert not (tmp_path / "killed" / "checkpoints").exists()
     subprocess.run(cmd + ["--out", str(tmp_path / "whole")], check=True, capture_output=True)
     for f in ("runs/car/run_00/report.json", "runs/car/run_00/data.npz", "table3.json"):
@@ -190,7 +206,7 @@ def test_interrupting_reproduce_on_ray_ends_it_cleanly(tmp_path, how, status, wo
            "--workers", "2", "--executor", "ray", "--out", str(tmp_path / "out")]
     env = dict(os.environ, RAY_AUTH_MODE="disabled")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, env=env)
-    first = tmp_path / ".out.partial" / "runs"
+    first = tmp_path / ".out.robotom-partial" / "runs"
     deadline = time.monotonic() + 120
     while not any(first.glob("*/run_*/report.json")) and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.1)  # until Ray is up and runs are finishing

@@ -70,6 +70,9 @@ class Group(click.Group):
             return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.exceptions.NoArgsIsHelpError as exc:  # plain `robotom`: the help, as --help shows it
+            click.echo(exc.ctx.get_help() if exc.ctx is not None else str(exc))
+            sys.exit(0)
         except click.UsageError as exc:  # a wrong option or value: one line, with where to look
             where = exc.ctx.command_path if exc.ctx is not None else "robotom"
             click.echo(f"robotom: error: {exc.format_message()} (see '{where} --help')", err=True)
@@ -89,6 +92,8 @@ class Group(click.Group):
         restore: dict[int, Any] = {}
         if threading.current_thread() is threading.main_thread():
             restore[signal.SIGTERM] = signal.signal(signal.SIGTERM, on_stop_signal)
+            if hasattr(signal, "SIGHUP") and signal.getsignal(signal.SIGHUP) is signal.SIG_DFL:
+                restore[signal.SIGHUP] = signal.signal(signal.SIGHUP, on_stop_signal)  # a closed terminal
             if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not where SIGINT is ignored
                 restore[signal.SIGINT] = signal.signal(signal.SIGINT, on_stop_signal)
             _quiet_unraisable()
@@ -100,9 +105,9 @@ class Group(click.Group):
             where = f"{exc.filename}: " if exc.filename else ""
             _fail(f"{where}{exc.strerror or exc}")
         except KeyboardInterrupt as exc:  # Terminated is one; a library may also turn it into a plain one
-            if isinstance(exc, Terminated) or stopped_by() == signal.SIGTERM:
+            if isinstance(exc, Terminated) or stopped_by() not in (None, signal.SIGINT):
                 click.echo("\nrobotom: terminated", err=True)
-                sys.exit(143)
+                sys.exit(128 + int(stopped_by() or signal.SIGTERM))  # 143 for SIGTERM, 129 for SIGHUP
             click.echo("\nrobotom: interrupted", err=True)
             sys.exit(130)
         finally:
@@ -183,7 +188,7 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @click.option("--actor", "actor_spec", required=True, metavar="SPEC", help="A controller file or a Python callable MODULE:NAME.")
 @ACTOR_TIMEOUT
 @click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end. [default: 12]")
-@click.option("--generations", type=click.IntRange(min=1), default=None, help="ES strategies: estimation generations in all. [default: the scale's]")
+@click.option("--generations", type=click.IntRange(min=1, max=10**9), default=None, help="ES strategies: estimation generations in all. [default: the scale's]")
 @ITERATIONS
 @SCALE
 @SEED
@@ -235,13 +240,34 @@ def simulate(env: str, spec: str, actor_timeout: float, light: tuple[float, floa
     from .worlds import Scene
 
     world = _world(env)
+    csv = _standard_output_for_results()  # what the actor writes, however, goes to standard error
     actor = load_actor(spec, world, timeout=actor_timeout)
     scene = Scene.make([light], None if trap is None else [trap], [start])
     traj = observe_actor(world, actor, scene, steps)[0]  # a pose that overflows is an error, not a row of nan
     lines = ["t,x,y,heading"]
     for i, (x, y, h) in enumerate(traj):
         lines.append(f"{i * world.dt:.6g},{x:.6f},{y:.6f},{h:.6f}")
-    click.echo("\n".join(lines))
+    click.echo("\n".join(lines), file=csv)
+    if csv is not None:
+        csv.flush()
+
+
+def _standard_output_for_results():
+    """The process's standard output kept for robotom's own output, file descriptor 1 sent to
+    standard error (so threads of an actor and ``os.write(1, ...)`` cannot reach it); None
+    where standard output is not the process's (an embedding program, the tests)."""
+    import io
+    import os
+
+    try:
+        if sys.stdout.fileno() != 1:
+            return None
+    except (AttributeError, ValueError, OSError, io.UnsupportedOperation):
+        return None
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    return os.fdopen(saved, "w")
 
 
 @main.command()
@@ -254,7 +280,7 @@ def simulate(env: str, spec: str, actor_timeout: float, light: tuple[float, floa
 @ACTOR_TIMEOUT
 @click.option("--threshold", type=FiniteFloat(min=0, min_open=True), default=0.1, show_default=True, help="Success: best model's held-out error at most this fraction of the actor's path extent.")
 @click.option("--trajectories", type=click.IntRange(min=1, max=1000), default=None, help="Trajectories in the bank at the end.")
-@click.option("--generations", type=click.IntRange(min=1), default=None, help="ES strategies: estimation generations in all.")
+@click.option("--generations", type=click.IntRange(min=1, max=10**9), default=None, help="ES strategies: estimation generations in all.")
 @ITERATIONS
 @SCALE
 @click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
@@ -273,7 +299,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     config = _configure(scale, env, trajectories=trajectories, generations=generations, lm_iterations=iterations)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration])
-    with Output(out) if out is not None else contextlib.nullcontext() as place:  # checked and locked before any work
+    with Output(out, "study") if out is not None else contextlib.nullcontext() as place:  # checked and locked before any work
         actor = load_actor(actor_spec, world, timeout=actor_timeout) if actor_spec else None
         bar = TerminalProgress()
         try:

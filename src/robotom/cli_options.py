@@ -40,7 +40,7 @@ class FiniteFloat(click.ParamType):
 
 
 FINITE = FiniteFloat()
-ACTOR_TIMEOUT = click.option("--actor-timeout", type=FiniteFloat(min=0, min_open=True), default=DEFAULT_ACTOR_TIMEOUT, show_default=True, metavar="S", help="Seconds one call of a MODULE:NAME actor may take before the run stops.")
+ACTOR_TIMEOUT = click.option("--actor-timeout", type=FiniteFloat(min=0, max=1e6, min_open=True), default=DEFAULT_ACTOR_TIMEOUT, show_default=True, metavar="S", help="Seconds one call of a MODULE:NAME actor may take before the run stops.")
 #: cm: how far from the origin a light, trap or start may be put (a plane of 10 km)
 COORDINATE = FiniteFloat(min=-1e6, max=1e6)
 
@@ -101,13 +101,13 @@ class StrategyOption(click.Option):
         return super().get_help_record(ctx)
 
     help_prefix = "Observer search"
-SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Root seed (one integer).")
+SEED = click.option("--seed", type=click.IntRange(min=0, max=2**63 - 1), default=0, show_default=True, help="Root seed (one integer).")
 ENV = click.option("--env", "env", required=True, metavar="ENV", help="World: car, car-trap or epuck (or a registered one).")
 
 
 METRIC = click.option("--metric", type=RegistryChoice(metric_names), default=None, help="How models are compared with the actor's trajectories: 'delta' is the paper's per-step dx, dy of free-running models (Figure 3); 'position' compares positions at equal times; 'blend' adds both; 'onestep' puts the model at each observed pose and compares its next pose. [default: position]")
 STRATEGY = click.option("--strategy", cls=StrategyOption, type=RegistryChoice(strategy_names), default=None)
-ITERATIONS = click.option("--iterations", type=click.IntRange(min=1), default=None, help="Strategy lm: Levenberg-Marquardt iterations per EEA cycle. [default: the scale's]")
+ITERATIONS = click.option("--iterations", type=click.IntRange(min=1, max=10**6), default=None, help="Strategy lm: Levenberg-Marquardt iterations per EEA cycle. [default: the scale's]")
 EXPLORATION = click.option("--exploration", type=RegistryChoice(exploration_names), default=None, help="Next light: where the models disagree most (eea) or at random. [default: eea]")
 SCALE = click.option("--scale", type=RegistryChoice(scale_names), default="quick", show_default=True, help="smoke: seconds, learns little; quick: the default; paper: the paper's sizes.")
 
@@ -120,6 +120,9 @@ def choices_of(source: Callable[[], Sequence[str]]):
             return None
         allowed = tuple(source())
         items = [v.strip() for v in value.split(",") if v.strip()]
+        twice = sorted({v for v in items if items.count(v) > 1})
+        if twice:
+            raise click.BadParameter(f"{value!r} names {', '.join(twice)} more than once")
         bad = [v for v in items if v not in allowed]
         if bad or not items:
             raise click.BadParameter(f"{value!r}: choose from {', '.join(allowed)} (comma-separated)")

@@ -34,7 +34,9 @@ import codecs
 import json
 import math
 import numbers
+import os
 import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -165,8 +167,11 @@ class Controller:
         ):
             raise bad(f"'layers' must be a list of at least two positive integers (at most {MAX_LAYER_SIZE})")
         weights, biases = data.get("weights"), data.get("biases")
-        if not isinstance(weights, list) or not isinstance(biases, list):
-            raise bad("missing 'weights' or 'biases'")
+        for key, value in (("weights", weights), ("biases", biases)):
+            if value is None:
+                raise bad(f"missing {key!r}")
+            if not isinstance(value, list):
+                raise bad(f"{key!r} must be a list (one per layer), not {_json_kind(value)}")
         if len(weights) != len(layers) - 1 or len(biases) != len(layers) - 1:
             raise bad(f"layers {_short(layers)} need {len(layers) - 1} weight matrices and bias vectors")
         flat = []
@@ -213,7 +218,11 @@ class Controller:
         path = Path(path)
         source = one_line(str(path), 1000)
         try:
-            with open(path, "rb") as f:
+            # O_NONBLOCK: a FIFO or device named like a file is refused below, not waited on
+            fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+            with os.fdopen(fd, "rb") as f:
+                if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                    raise RobotomError(f"{source}: not a regular file (a controller file is JSON on disk)")
                 raw = f.read(MAX_FILE_BYTES + 1)
         except OSError as exc:
             raise RobotomError(f"cannot read controller {source}: {exc.strerror or exc}") from None

@@ -52,8 +52,11 @@ def check_terminated() -> None:
 
 
 def one_line(text: str, limit: int = 200) -> str:
-    """``text`` on one line (whitespace runs become one space), at most ``limit`` characters."""
+    """``text`` on one line (whitespace runs become one space, other control characters escaped),
+    at most ``limit`` characters."""
     text = " ".join(text.split())
+    if not text.isprintable():
+        text = "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 

@@ -132,6 +132,7 @@ def execute_ray(
     started = False
     if not ray.is_initialized():
         if address:
+            _check_reachable(address)
             ray.init(address=address, log_to_driver=False)
         else:
             import os
@@ -180,3 +181,16 @@ def execute_ray(
 def _ray_call(fn: Callable[[T], R], task: T) -> R:
     _init_worker()
     return fn(task)
+
+
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """A ``HOST:PORT`` that nothing answers on is a one-line error, not minutes of Ray's retries."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if not sep or "://" in address or not port.isdigit():
+        return  # "auto", "ray://...", ...: Ray's own business
+    try:
+        socket.create_connection((host.strip("[]") or "127.0.0.1", int(port)), timeout=timeout).close()
+    except (OSError, ValueError, OverflowError) as exc:
+        raise RobotomError(f"--address {address}: no Ray cluster answers there ({getattr(exc, 'strerror', None) or exc})") from None

@@ -56,8 +56,11 @@ class ObserverConfig:
             raise RobotomError(f"unknown exploration {self.exploration!r} (known: {', '.join(EXPLORATIONS)})")
         if self.trajectories < 1:
             raise RobotomError("trajectories must be at least 1")
-        if self.generations < self.trajectories:
-            raise RobotomError("generations must be at least the number of trajectories")
+        if strategy.budget_unit == "generation" and self.generations < self.trajectories:
+            raise RobotomError(
+                f"generations ({self.generations}) must be at least the number of trajectories "
+                f"({self.trajectories}): each EEA cycle needs one"
+            )
         if self.islands < 1:
             raise RobotomError("islands must be at least 1")
         if self.lm_iterations < 1:

@@ -6,18 +6,20 @@ written, swaps the staging folder into place:
 
 * on Linux with ``renameat2(RENAME_EXCHANGE)`` the swap of the old and the
   new folder is one atomic step; elsewhere the old folder is first renamed
-  aside (``.NAME.old``), then the new one into place, and the next command
+  aside (``.NAME.robotom-old``), then the new one into place, and the next command
   on that folder repairs a swap that a kill interrupted;
 * a second writer on the same folder is refused by an exclusive lock on
-  ``.NAME.lock`` beside it (``flock``, released by the kernel when the
-  process dies, SIGKILL included);
-* the place is checked before any work starts: ``--out`` must name a
-  folder (or nothing yet) in a folder robotom can create and write in;
+  ``.NAME.robotom-lock`` beside it (``flock``, released by the kernel when
+  the process dies, SIGKILL included; the file is removed when done);
+* the place is checked before any work starts: ``--out`` must name nothing
+  yet, an empty folder or an earlier result of the same kind holding only
+  what robotom wrote there (a ``.robotom-result`` marker says which), in a
+  folder robotom can create and write in;
 * staging folders a killed process left behind are removed by the next
   command on the same folder.
 
 ``reproduce`` keeps its finished runs and checkpoints in a *work* folder
-beside ``DIR`` (``.NAME.partial``) that survives a kill, so a rerun
+beside ``DIR`` (``.NAME.robotom-partial``) that survives a kill, so a rerun
 resumes; its complete result (runs, tables, figures) is swapped into
 ``DIR`` at the end in the same way (:meth:`Output.work_folder`).
 
@@ -30,7 +32,10 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import errno
+import glob
+import json
 import os
+import stat
 import shutil
 import tempfile
 from pathlib import Path
@@ -77,10 +82,13 @@ class Output:
     leaves ``out`` as it was.
     """
 
-    def __init__(self, out: str | os.PathLike[str], what: str = "--out") -> None:
+    def __init__(self, out: str | os.PathLike[str], kind: str = "run", what: str = "--out") -> None:
         text = os.fspath(out)
         if not text.strip():
             raise RobotomError(f"{what} is empty: name the folder to write into")
+        if kind not in RESULT_FILES:
+            raise ValueError(f"unknown kind of result {kind!r}")
+        self.kind = kind
         self.what = what
         self.path = Path(os.path.realpath(text))  # a link to a folder: the folder
         if self.path.parent == self.path:
@@ -89,66 +97,84 @@ class Output:
         self.name = self.path.name
         self._lock_fd: int | None = None
         self._staged: list[Path] = []
+        self._made: list[Path] = []  # folders this command created above ``out``
 
     # -- names beside the folder ------------------------------------------
     @property
     def lock_path(self) -> Path:
-        return self.parent / f".{self.name}.lock"
+        return self.parent / f".{self.name}.robotom-lock"
 
     @property
     def old_path(self) -> Path:
-        return self.parent / f".{self.name}.old"
+        return self.parent / f".{self.name}.robotom-old"
 
     @property
     def partial_path(self) -> Path:
-        return self.parent / f".{self.name}.partial"
+        return self.parent / f".{self.name}.robotom-partial"
 
     def _stage_prefix(self) -> str:
-        return f".{self.name}.staging-"
+        return f".{self.name}.robotom-staging-"
 
     # -- checks, lock, repair ------------------------------------------------
     def check(self) -> None:
-        """The place can hold a result: nothing yet, an empty folder or an earlier robotom result,
-        in a folder that can be created and written.
+        """The place can hold a result: nothing yet, an empty folder or an earlier robotom result of
+        the same kind, in a folder that can be created and written.
 
-        A result replaces its folder whole, so a folder with other files in
-        it (a user's documents, the current folder) is refused, not emptied.
+        A result replaces its folder whole, so a folder holding anything
+        robotom did not write there (a user's documents, notes added to a
+        result, the current folder) or another kind of result (a
+        ``reproduce`` folder given to ``run``) is refused, not replaced.
         """
-        p = self.path
+        p, show = self.path, _show(self.path)
         if p.exists() and not p.is_dir():
-            raise RobotomError(f"{self.what} {p} exists and is not a folder")
+            raise RobotomError(f"{self.what} {show} exists and is not a folder")
         cwd = Path(os.getcwd()).resolve()
         if p == cwd or p in cwd.parents:
-            raise RobotomError(f"{self.what} {p} is the current folder or holds it; name a folder inside it")
-        if p.is_dir() and any(p.iterdir()) and not _is_result(p):
-            raise RobotomError(
-                f"{self.what} {p} holds files that are not a robotom result, and a result replaces its folder "
-                "whole; use a new or empty folder"
-            )
+            raise RobotomError(f"{self.what} {show} is the current folder or holds it; name a folder inside it")
+        if p.is_dir():
+            _check_result(p, self.kind, f"{self.what} {show}")
         anc = self.parent
         while not anc.exists():
             anc = anc.parent
         if not anc.is_dir():
-            raise RobotomError(f"{self.what} {p}: {anc} is not a folder")
+            raise RobotomError(f"{self.what} {show}: {_show(anc)} is not a folder")
+        missing = []
+        d = self.parent
+        while not d.exists():
+            missing.append(d)
+            d = d.parent
         try:
             self.parent.mkdir(parents=True, exist_ok=True)
-            probe = Path(tempfile.mkdtemp(dir=self.parent, prefix=f".{self.name}.probe-"))
+            self._made = missing
+            probe = Path(tempfile.mkdtemp(dir=self.parent, prefix=f".{self.name}.robotom-probe-"))
             probe.rmdir()
         except OSError as exc:
-            raise RobotomError(f"{self.what} {p}: cannot write in {self.parent} ({_why(exc)})") from None
+            self._remove_made()
+            raise RobotomError(f"{self.what} {show}: cannot write in {_show(self.parent)} ({_why(exc)})") from None
+
+    def _remove_made(self) -> None:
+        for d in self._made:  # innermost first
+            try:
+                d.rmdir()
+            except OSError:
+                break
+        self._made = []
 
     def _lock(self) -> None:
         try:
-            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
         except OSError as exc:
-            raise RobotomError(f"{self.what} {self.path}: cannot create the lock {self.lock_path} ({_why(exc)})") from None
+            raise RobotomError(f"{self.what} {_show(self.path)}: cannot create the lock {_show(self.lock_path)} ({_why(exc)})") from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise RobotomError(f"{self.what} {_show(self.path)}: {_show(self.lock_path)} is not a lock file; remove it")
         if fcntl is not None:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
                 os.close(fd)
                 raise RobotomError(
-                    f"{self.what} {self.path} is being written by another robotom process; wait for it or use another folder"
+                    f"{self.what} {_show(self.path)} is being written by another robotom process; wait for it or use another folder"
                 ) from None
         self._lock_fd = fd
 
@@ -160,17 +186,20 @@ class Output:
                 shutil.rmtree(old, ignore_errors=True)  # the swap finished: the old result is garbage
             else:
                 os.rename(old, self.path)  # killed between the two renames: put the old result back
-        for stale in self.parent.glob(self._stage_prefix() + "*"):
+        for stale in self.parent.glob(glob.escape(self._stage_prefix()) + "*"):
             shutil.rmtree(stale, ignore_errors=True)
 
     def __enter__(self) -> "Output":
         self.check()
-        self._lock()
         try:
+            self._lock()
             self._repair()
         except OSError as exc:
             self.release()
-            raise RobotomError(f"{self.what} {self.path}: cannot tidy up after an earlier run ({_why(exc)})") from None
+            raise RobotomError(f"{self.what} {_show(self.path)}: cannot tidy up after an earlier run ({_why(exc)})") from None
+        except BaseException:
+            self.release()
+            raise
         return self
 
     def __exit__(
@@ -180,12 +209,18 @@ class Output:
             shutil.rmtree(s, ignore_errors=True)
         self._staged.clear()
         self.release()
+        if exc is not None and not self.path.exists() and not self.partial_path.exists():
+            self._remove_made()  # nothing written: not even the folders above ``out``
         if isinstance(exc, OSError) and not isinstance(exc, RobotomError):
-            raise RobotomError(f"cannot write the result into {self.path} ({_why(exc)}); it is left as it was") from None
+            raise RobotomError(f"cannot write the result into {_show(self.path)} ({_why(exc)}); it is left as it was") from None
         return False
 
     def release(self) -> None:
         if self._lock_fd is not None:
+            try:
+                os.unlink(self.lock_path)  # while still held: no lock files left behind
+            except OSError:
+                pass
             os.close(self._lock_fd)  # closing the descriptor releases the flock
             self._lock_fd = None
 
@@ -215,6 +250,9 @@ class Output:
     def commit(self, staged: Path) -> None:
         """Put the complete result ``staged`` in place of ``out`` (atomically where the system can)."""
         check_terminated()  # a process told to stop never commits
+        from . import __version__
+
+        (staged / MARKER).write_text(json.dumps({"result": self.kind, "version": __version__}) + "\n")
         _fsync_tree(staged)
         if not self.path.exists():
             os.rename(staged, self.path)
@@ -229,12 +267,57 @@ class Output:
             self._staged.remove(staged)
 
 
-#: files that mark a folder as a robotom result (run/observe, study, reproduce)
-RESULT_MARKERS = ("report.json", "study.json", "table3.json")
+#: written into every result folder: what kind of result it is
+MARKER = ".robotom-result"
+
+#: what a result of each kind holds (top-level names); anything else in a folder is the user's
+RESULT_FILES = {
+    "run": {"report.json", "actor.json", "models", "data.npz"},
+    "study": {"study.json", "study.md", "timings.json"},
+    "reproduce": {"runs", "checkpoints", "figures", "table3.json", "table3.md", "table3.csv",
+                  "active_vs_passive.json", "active_vs_passive.md"},
+}
+#: the file that shows a folder without a marker (written by an earlier robotom) is a result of a kind
+PRIMARY = {"run": "report.json", "study": "study.json", "reproduce": "table3.json"}
 
 
-def _is_result(folder: Path) -> bool:
-    return any((folder / m).is_file() for m in RESULT_MARKERS)
+def _check_result(folder: Path, kind: str, where: str) -> None:
+    """Refuse ``folder`` unless it is empty or holds only a robotom result of ``kind``."""
+    names = {p.name for p in folder.iterdir()}
+    if not names:
+        return
+    found = None
+    if MARKER in names:
+        try:
+            found = json.loads((folder / MARKER).read_text()).get("result")
+        except (OSError, ValueError, AttributeError):
+            found = None
+    if found is None:  # an earlier robotom's result has no marker: tell it by its files
+        found = next((k for k, f in PRIMARY.items() if f in names), None)
+        if found is None and "runs" in names:
+            found = "reproduce"
+    if found is None:
+        raise RobotomError(
+            f"{where} holds files that are not a robotom result, and a result replaces its folder whole; "
+            "use a new or empty folder"
+        )
+    if found != kind:
+        raise RobotomError(f"{where} holds a {found} result, not a {kind} one; use another folder")
+    extra = sorted(names - RESULT_FILES[kind] - {MARKER})
+    if extra:
+        shown = ", ".join(_show(e) for e in extra[:3]) + (", ..." if len(extra) > 3 else "")
+        raise RobotomError(
+            f"{where} also holds files robotom did not write there ({shown}), and a result replaces its "
+            "folder whole; move them or use another folder"
+        )
+
+
+def _show(path: Path | str) -> str:
+    """A path for a one-line message: control characters (a newline in a name) escaped."""
+    text = str(path)
+    if text.isprintable():
+        return text
+    return text.encode("unicode_escape").decode("ascii")
 
 
 def _umask() -> int:

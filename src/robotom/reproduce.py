@@ -23,7 +23,7 @@ Output under ``DIR``:
 
 ``DIR`` is a transaction (:mod:`robotom.outdir`): until everything is done
 it keeps its previous complete result (or does not exist), and the work
-goes on in ``.DIR.partial`` beside it: the finished runs, and the EEA
+goes on in ``.DIR.robotom-partial`` beside it: the finished runs, and the EEA
 checkpoints of the runs under way (``checkpoints/ENV/run_RR/``, written
 after every cycle), so that a killed ``reproduce`` resumes where it was.
 At the end the complete result is swapped into ``DIR`` in one step. A
@@ -171,6 +171,22 @@ def _expected_cost(task: Task) -> float:
 
 
 # -- the command -----------------------------------------------------------
+def _prune(work: Path, tasks: Sequence[Task]) -> None:
+    """Remove from the work folder the runs an earlier, larger ``reproduce`` left that these tasks
+    do not make, so that the result's runs are exactly its table's (``DIR`` keeps them until
+    the commit: they are links)."""
+    import shutil
+
+    keep = {t.run_dir for t in tasks} | {t.checkpoint_dir for t in tasks}
+    for top in ("runs", "checkpoints"):
+        for env_dir in (work / top).glob("*") if (work / top).is_dir() else []:
+            for run_dir in env_dir.glob("run_*"):
+                if run_dir not in keep:
+                    shutil.rmtree(run_dir, ignore_errors=True)
+            if env_dir.is_dir() and not any(env_dir.iterdir()):
+                env_dir.rmdir()
+
+
 def _remove_empty(folder: Path) -> None:
     """Remove ``folder`` if it holds nothing but empty folders (every run finished)."""
     if not folder.is_dir():
@@ -208,12 +224,19 @@ def reproduce(
 
     if executor not in ("local", "ray"):
         raise RobotomError(f"unknown executor {executor!r} (known: local, ray)")
-    with Output(out) as place:
+    if len(set(envs)) != len(envs):
+        raise RobotomError(f"--envs names a world twice ({', '.join(envs)}): each world's runs are counted once")
+    with Output(out, "reproduce") as place:
+        def tasks_in(folder: Path) -> list[Task]:
+            return [Task(str(folder), env, r, seed, scale, strategy, metric) for env in envs for r in range(runs)]
+
+        _config(tasks_in(place.path)[0])  # a bad strategy or metric fails before any work
+        for folder in (place.path, place.partial_path):  # and so do runs of another configuration
+            for t in tasks_in(folder):
+                check_finished(t, place.path)
         work = place.work_folder()  # finished runs and checkpoints: survives a kill, so a rerun resumes
-        tasks = [Task(str(work), env, r, seed, scale, strategy, metric) for env in envs for r in range(runs)]
-        _config(tasks[0])  # a bad strategy or metric fails before any work
-        for t in tasks:  # and so does a DIR that holds another configuration's runs
-            check_finished(t, place.path)
+        tasks = tasks_in(work)
+        _prune(work, tasks)
         if executor == "ray":
             results = execute_ray(run_task, tasks, workers, address, progress, _expected_cost)
         else:
