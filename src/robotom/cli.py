@@ -8,10 +8,11 @@ before all the work is done.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 import time
-from typing import Any
+from typing import Any, Iterator
 
 import click
 import numpy as np
@@ -240,34 +241,44 @@ def simulate(env: str, spec: str, actor_timeout: float, light: tuple[float, floa
     from .worlds import Scene
 
     world = _world(env)
-    csv = _standard_output_for_results()  # what the actor writes, however, goes to standard error
-    actor = load_actor(spec, world, timeout=actor_timeout)
-    scene = Scene.make([light], None if trap is None else [trap], [start])
-    traj = observe_actor(world, actor, scene, steps)[0]  # a pose that overflows is an error, not a row of nan
-    lines = ["t,x,y,heading"]
-    for i, (x, y, h) in enumerate(traj):
-        lines.append(f"{i * world.dt:.6g},{x:.6f},{y:.6f},{h:.6f}")
-    click.echo("\n".join(lines), file=csv)
-    if csv is not None:
-        csv.flush()
+    with _actor_output_to_stderr() as csv:  # whatever the actor writes goes to standard error
+        actor = load_actor(spec, world, timeout=actor_timeout)
+        scene = Scene.make([light], None if trap is None else [trap], [start])
+        traj = observe_actor(world, actor, scene, steps)[0]  # a pose that overflows is an error, not a row of nan
+        lines = ["t,x,y,heading"]
+        for i, (x, y, h) in enumerate(traj):
+            lines.append(f"{i * world.dt:.6g},{x:.6f},{y:.6f},{h:.6f}")
+        click.echo("\n".join(lines), file=csv)
 
 
-def _standard_output_for_results():
-    """The process's standard output kept for robotom's own output, file descriptor 1 sent to
-    standard error (so threads of an actor and ``os.write(1, ...)`` cannot reach it); None
-    where standard output is not the process's (an embedding program, the tests)."""
+@contextlib.contextmanager
+def _actor_output_to_stderr() -> Iterator[Any]:
+    """File descriptor 1 sent to standard error while actor code may run (so an actor's
+    threads and ``os.write(1, ...)`` cannot reach standard output), and a stream to the real
+    standard output for robotom's own; restored afterwards. Where standard output is not the
+    process's (an embedding program's stream, the tests' capture), that stream, untouched."""
     import io
     import os
 
     try:
-        if sys.stdout.fileno() != 1:
-            return None
+        real = sys.stdout.fileno() == 1
     except (AttributeError, ValueError, OSError, io.UnsupportedOperation):
-        return None
+        real = False
+    if not real:
+        yield None
+        return
     sys.stdout.flush()
     saved = os.dup(1)
     os.dup2(2, 1)
-    return os.fdopen(saved, "w")
+    out = os.fdopen(os.dup(saved), "w")
+    try:
+        yield out
+        out.flush()
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+        out.close()
 
 
 @main.command()
@@ -289,11 +300,8 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     from . import study as st
     from .actors import load_actor
     from .io import atomic_write_json, atomic_write_text
-    from .progress import TerminalProgress
-
-    import contextlib
-
     from .outdir import Output
+    from .progress import TerminalProgress
 
     world = _world(env)
     config = _configure(scale, env, trajectories=trajectories, generations=generations, lm_iterations=iterations)
