@@ -315,6 +315,7 @@ def test_plain_robotom_shows_the_help():
         (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--generations", str(10**10)], "--generations"),
         (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--actor-timeout", "1e30"], "--actor-timeout"),
         (["run", "--env", "car", "--seed", str(2**64)], "--seed"),
+        (["run", "--env", "car", "--seed", "9" * 5000], "..."),  # a huge value is not repeated whole
         (["observe", "--env", "car", "--actor", "helper_actors:control_chars"], "bad\\x00byte \\x1b[31mred"),
     ],
 )
@@ -324,4 +325,5 @@ def test_more_bad_input_gets_one_line(args, fragment, tmp_path):
     r = invoke(*args)
     assert_clean_error(r, fragment)
     assert len(r.stderr.strip().splitlines()) == 1 and "\x1b" not in r.stderr and "\x00" not in r.stderr
+    assert len(r.stderr) < 700
     assert not (tmp_path / "out").exists()

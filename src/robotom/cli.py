@@ -18,7 +18,7 @@ import click
 import numpy as np
 
 from . import __version__
-from .errors import RobotomError, Terminated, on_stop_signal, stopped_by
+from .errors import RobotomError, Terminated, on_stop_signal, one_line, stopped_by
 from .cli_options import (
     ACTOR_TIMEOUT,
     COORDINATE,
@@ -43,8 +43,12 @@ def _world(name: str):
     return make_world(name)
 
 
+#: characters of a message shown at most (a 5000-digit value is not repeated whole)
+MESSAGE_LIMIT = 500
+
+
 def _fail(msg: str) -> None:
-    click.echo(f"robotom: error: {msg}", err=True)
+    click.echo(f"robotom: error: {one_line(msg, MESSAGE_LIMIT)}", err=True)
     sys.exit(2)
 
 
@@ -76,10 +80,10 @@ class Group(click.Group):
             sys.exit(0)
         except click.UsageError as exc:  # a wrong option or value: one line, with where to look
             where = exc.ctx.command_path if exc.ctx is not None else "robotom"
-            click.echo(f"robotom: error: {exc.format_message()} (see '{where} --help')", err=True)
+            click.echo(f"robotom: error: {one_line(exc.format_message(), MESSAGE_LIMIT)} (see '{where} --help')", err=True)
             sys.exit(2)
         except click.ClickException as exc:
-            click.echo(f"robotom: error: {exc.format_message()}", err=True)
+            click.echo(f"robotom: error: {one_line(exc.format_message(), MESSAGE_LIMIT)}", err=True)
             sys.exit(exc.exit_code)
         except click.Abort:
             click.echo("\nrobotom: interrupted", err=True)
