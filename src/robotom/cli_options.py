@@ -39,7 +39,6 @@ class FiniteFloat(click.ParamType):
         return v
 
 
-FINITE = FiniteFloat()
 ACTOR_TIMEOUT = click.option("--actor-timeout", type=FiniteFloat(min=0, max=1e6, min_open=True), default=DEFAULT_ACTOR_TIMEOUT, show_default=True, metavar="S", help="Seconds one call of a MODULE:NAME actor may take before the run stops.")
 #: cm: how far from the origin a light, trap or start may be put (a plane of 10 km)
 COORDINATE = FiniteFloat(min=-1e6, max=1e6)

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any, Callable, ClassVar, Sequence
 
 import numpy as np
 
+from ..controller import n_params
 from ..es import ESConfig
 from ..rollout import bank_distance
 from ..worlds.base import Scene, World
@@ -64,8 +65,6 @@ class Problem:
 
     @property
     def n_weights(self) -> int:
-        from ..controller import n_params
-
         return n_params(self.layers)
 
     def distance(self, bank: Bank) -> Callable[[np.ndarray], np.ndarray]:
