@@ -171,14 +171,38 @@ def _session_processes(sid):
     return pids
 
 
+def _wait_for_handlers(pid, timeout=20.0):
+    """Until process ``pid`` catches SIGTERM: robotom's entry point has started (Python itself is up).
+
+    A signal that comes before that finds Python, not robotom (the README
+    says so); from then on every moment must end cleanly.
+    """
+    bit = 1 << (signal.SIGTERM - 1)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/status") as f:
+                caught = next(int(line.split()[1], 16) for line in f if line.startswith("SigCgt:"))
+        except (OSError, StopIteration):
+            return
+        if caught & bit:
+            return
+        time.sleep(0.002)
+
+
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc to find orphans")
 @pytest.mark.parametrize("how, status, word", [("ctrl-c", 130, "interrupted"), ("sigterm", 143, "terminated")])
-@pytest.mark.parametrize("delay", [0.1, 0.6, 2.5])
+# From robotom's start: 0-0.3 s importing and parsing, about 0.3-1 s workers
+# starting (imports, Numba compiling), then runs under way. Each of these
+# moments once went wrong (a lost Ctrl-C, a traceback, death by SIGINT,
+# SIGSEGV at exit).
+@pytest.mark.parametrize("delay", [0.0, 0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0, 1.3, 2.5])
 def test_interrupting_reproduce_ends_every_worker_cleanly_and_a_rerun_resumes(tmp_path, how, status, word, delay):
     cmd = [sys.executable, "-m", "robotom", "reproduce", "--scale", "smoke", "--runs", "2", "--envs", "car,epuck",
            "--workers", "2", "--out", str(tmp_path / "out")]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(delay)  # 0.1 s: Python still importing; 0.6 s: workers starting; 2.5 s: runs under way
+    _wait_for_handlers(proc.pid)
+    time.sleep(delay)
     if how == "ctrl-c":
         os.killpg(proc.pid, signal.SIGINT)  # as a terminal does: the whole process group
     else:
@@ -188,11 +212,11 @@ def test_interrupting_reproduce_ends_every_worker_cleanly_and_a_rerun_resumes(tm
     while _session_processes(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert _session_processes(proc.pid) == [], "workers left running"
-    if proc.returncode == 0:  # it had finished before the signal came
-        return
-    assert proc.returncode == status, err
+    assert proc.returncode == status, err  # a smoke reproduction takes far longer: the stop was not lost
     assert "Traceback" not in err and err.strip().splitlines()[-1] == f"robotom: {word}", err
     assert not (tmp_path / "out").exists()  # the old (no) result stays
+    if delay < 2.5:
+        return
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "out" / "table3.json").is_file()
@@ -222,3 +246,31 @@ def test_interrupting_reproduce_on_ray_ends_it_cleanly(tmp_path, how, status, wo
     assert proc.returncode == status, err
     assert "Traceback" not in err and err.strip().splitlines()[-1] == f"robotom: {word}", err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc to find orphans")
+def test_ctrl_c_at_any_moment_of_starting_ends_cleanly(tmp_path):
+    # The start (imports, option parsing, workers spawning and compiling) is
+    # where a Ctrl-C can land inside an import, inside exec() or while the
+    # workers start; 48 moments across it, each must end with the one line,
+    # status 130 and no process left.
+    cmd = [sys.executable, "-m", "robotom", "reproduce", "--scale", "smoke", "--runs", "2", "--envs", "car,epuck",
+           "--workers", "2", "--out", str(tmp_path / "out")]
+    bad = []
+    for i in range(48):
+        delay = 1.2 * i / 47
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        _wait_for_handlers(proc.pid)
+        time.sleep(delay)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        deadline = time.monotonic() + 10
+        while _session_processes(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        lines = err.strip().splitlines()
+        if (proc.returncode != 130 or "Traceback" in err or not lines or lines[-1] != "robotom: interrupted"
+                or _session_processes(proc.pid)):
+            bad.append(f"{delay:.3f} s: status {proc.returncode}, {err[-300:]!r}")
+    assert not (tmp_path / "out").exists()
+    assert not bad, "\n".join(bad)

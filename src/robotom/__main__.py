@@ -1,38 +1,68 @@
 """``python -m robotom`` and the ``robotom`` console script.
 
-The command line's module is imported here, inside a guard, so that a
-Ctrl-C or SIGTERM that comes while Python is still importing ends with one
-line and the conventional status (130, 143) like one that comes later, not
-with a traceback.
+Stop signals (Ctrl-C, SIGTERM, SIGHUP) are only recorded while the command
+line's modules are imported and its options parsed: an exception raised in
+the middle of an import can be turned into another one by Python or
+swallowed. The stop is acted on once the command starts (see
+:class:`robotom.cli.Command`), or here if it came during the import, with
+one line and the conventional status (130, 143) and no traceback.
+
+A process told to stop ends, after its exit handlers have run, without
+Python's finalisation: an interrupted import or compilation (a half
+initialised extension module, Numba's compiler threads) can crash that
+(seen: SIGSEGV, SIGABRT), and CPython 3.11 turns a Ctrl-C that was raised
+inside ``exec`` of a string (``dataclasses`` does that) into death by
+SIGINT at the end whatever the status asked for.
 """
 
 from __future__ import annotations
 
-import signal
+import os
 import sys
 
-
-class _Stop(BaseException):
-    pass
+from .errors import install_stop_handlers, note_stop_signal, restore_handlers, stop_status, stopped_by
 
 
-def _stop(signum: int, frame: object) -> None:
-    raise _Stop
+def _stop_now() -> None:
+    word, status = stop_status()
+    sys.stderr.write(f"\nrobotom: {word}\n")
+    raise SystemExit(status)
+
+
+def _exit_now(status: object) -> None:
+    """End the process with ``status`` after the exit handlers, skipping interpreter finalisation."""
+    import atexit
+
+    code = status if isinstance(status, int) else (0 if status is None else 1)
+    try:
+        atexit._run_exitfuncs()  # multiprocessing's clean-up among them
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError, AttributeError):
+                pass
+        os._exit(code)
 
 
 def run() -> None:
-    previous = signal.signal(signal.SIGTERM, _stop)
+    restore = install_stop_handlers(note_stop_signal)
     try:
-        from .cli import main
-    except KeyboardInterrupt:
-        sys.stderr.write("\nrobotom: interrupted\n")
-        raise SystemExit(130) from None
-    except _Stop:
-        sys.stderr.write("\nrobotom: terminated\n")
-        raise SystemExit(143) from None
+        try:
+            from .cli import main
+        except BaseException:
+            if stopped_by() is not None:  # whatever the stop turned into while importing
+                _stop_now()
+            raise
+        if stopped_by() is not None:
+            _stop_now()
+        main(prog_name="robotom")
+    except SystemExit as exc:
+        if stopped_by() is not None:
+            _exit_now(exc.code)
+        raise
     finally:
-        signal.signal(signal.SIGTERM, previous)
-    main(prog_name="robotom")
+        restore_handlers(restore)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -18,7 +18,18 @@ import click
 import numpy as np
 
 from . import __version__
-from .errors import RobotomError, Terminated, on_stop_signal, one_line, stopped_by
+from .errors import (
+    RobotomError,
+    Terminated,
+    check_terminated,
+    install_stop_handlers,
+    note_stop_signal,
+    on_stop_signal,
+    one_line,
+    restore_handlers,
+    stop_status,
+    stopped_by,
+)
 from .cli_options import (
     ACTOR_TIMEOUT,
     COORDINATE,
@@ -85,39 +96,65 @@ class Group(click.Group):
         except click.ClickException as exc:
             click.echo(f"robotom: error: {one_line(exc.format_message(), MESSAGE_LIMIT)}", err=True)
             sys.exit(exc.exit_code)
-        except click.Abort:
-            click.echo("\nrobotom: interrupted", err=True)
-            sys.exit(130)
+        except click.Abort:  # a Ctrl-C that came before robotom's handlers
+            word, status = stop_status()
+            click.echo(f"\nrobotom: {word}", err=True)
+            sys.exit(status)
         sys.exit(rv if isinstance(rv, int) else 0)
 
     def invoke(self, ctx: click.Context) -> Any:
-        import signal
-        import threading
-
-        restore: dict[int, Any] = {}
-        if threading.current_thread() is threading.main_thread():
-            restore[signal.SIGTERM] = signal.signal(signal.SIGTERM, on_stop_signal)
-            if hasattr(signal, "SIGHUP") and signal.getsignal(signal.SIGHUP) is signal.SIG_DFL:
-                restore[signal.SIGHUP] = signal.signal(signal.SIGHUP, on_stop_signal)  # a closed terminal
-            if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not where SIGINT is ignored
-                restore[signal.SIGINT] = signal.signal(signal.SIGINT, on_stop_signal)
+        # Until the command itself starts (options parsed, its modules
+        # imported), a stop signal is only recorded: see robotom.__main__.
+        restore = install_stop_handlers(note_stop_signal)
+        if restore:
             _quiet_unraisable()
         try:
             return super().invoke(ctx)
-        except RobotomError as exc:
-            _fail(str(exc))
-        except OSError as exc:  # a file system that says no where no check could foresee it
-            where = f"{exc.filename}: " if exc.filename else ""
-            _fail(f"{where}{exc.strerror or exc}")
-        except KeyboardInterrupt as exc:  # Terminated is one; a library may also turn it into a plain one
-            if isinstance(exc, Terminated) or stopped_by() not in (None, signal.SIGINT):
-                click.echo("\nrobotom: terminated", err=True)
-                sys.exit(128 + int(stopped_by() or signal.SIGTERM))  # 143 for SIGTERM, 129 for SIGHUP
-            click.echo("\nrobotom: interrupted", err=True)
-            sys.exit(130)
+        except SystemExit:
+            raise
+        except BaseException as exc:
+            if isinstance(exc, KeyboardInterrupt) or stopped_by() is not None:
+                # Terminated is a KeyboardInterrupt; a library may turn either into
+                # a plain one, or a stop may surface as another error: the stop wins.
+                word, status = stop_status()
+                click.echo(f"\nrobotom: {word}", err=True)
+                sys.exit(status)
+            if isinstance(exc, RobotomError):
+                _fail(str(exc))
+            if isinstance(exc, OSError):  # a file system that says no where no check could foresee it
+                where = f"{exc.filename}: " if exc.filename else ""
+                _fail(f"{where}{exc.strerror or exc}")
+            raise
         finally:
-            for signum, handler in restore.items():
-                signal.signal(signum, handler)
+            restore_handlers(restore)
+
+
+#: modules every working command needs, imported before stop signals are acted on
+_COMMAND_MODULES = ("robotom.pipeline", "robotom.actors", "robotom.outdir", "robotom.progress")
+
+
+class Command(click.Command):
+    """A robotom command: stop signals raise (KeyboardInterrupt, Terminated) from when it starts.
+
+    Its common modules are imported first, while a stop is still only
+    recorded, so that a Ctrl-C lands in robotom's code, not inside an
+    import; one that came earlier is raised at once.
+    """
+
+    def invoke(self, ctx: click.Context) -> Any:
+        import importlib
+
+        for name in _COMMAND_MODULES:
+            importlib.import_module(name)
+        restore = install_stop_handlers(on_stop_signal)
+        try:
+            check_terminated()
+            return super().invoke(ctx)
+        finally:
+            restore_handlers(restore)
+
+
+Group.command_class = Command
 
 
 @click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})

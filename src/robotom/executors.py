@@ -30,6 +30,7 @@ def _init_worker() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # held while it started: see _HoldStops
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent()
     import numba
@@ -50,26 +51,42 @@ def _die_with_parent() -> None:
         pass
 
 
-class _IgnoreInterrupts:
-    """Ctrl-C ignored while worker processes start, so that they start ignoring it.
+class _HoldStops:
+    """Stop signals held back while worker processes start, then acted on.
 
-    Ignored signals stay ignored across ``exec``: a worker being spawned
-    when Ctrl-C comes does not print a traceback of its own.
+    Starting a worker is not something to interrupt half-way (a worker
+    whose start data were never sent prints a traceback of its own), so
+    while the pool starts its workers a stop signal is only recorded, and
+    raised once they have started. Ctrl-C, which the terminal sends to the
+    workers too, is also blocked, not ignored: a process started meanwhile
+    inherits the block across ``fork`` and ``exec`` and lifts it only once
+    it ignores Ctrl-C (:func:`_init_worker`), and an ignored signal would
+    be lost to the main process too.
     """
 
     def __enter__(self) -> None:
         import signal
         import threading
 
-        self.old = None
-        if threading.current_thread() is threading.main_thread():
-            self.old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        from .errors import install_stop_handlers, note_stop_signal
 
-    def __exit__(self, *exc: Any) -> None:
+        self.held = threading.current_thread() is threading.main_thread()
+        self.restore: dict[int, object] = {}
+        if self.held:
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            self.restore = install_stop_handlers(note_stop_signal)
+
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
         import signal
 
-        if self.old is not None:
-            signal.signal(signal.SIGINT, self.old)
+        from .errors import check_terminated, restore_handlers
+
+        if not self.held:
+            return
+        restore_handlers(self.restore)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # a pending Ctrl-C is handled here
+        if exc_type is None:
+            check_terminated()
 
 
 def execute_local(
@@ -99,7 +116,7 @@ def execute_local(
     order = sorted(range(len(tasks)), key=lambda i: -cost(tasks[i])) if cost else list(range(len(tasks)))
     pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=_init_worker)
     try:
-        with _IgnoreInterrupts():
+        with _HoldStops():
             futures = {pool.submit(fn, tasks[i]): i for i in order}
         for done, fut in enumerate(cf.as_completed(futures), start=1):
             results[futures[fut]] = fut.result()
