@@ -125,3 +125,32 @@ def fd_writer(sensors):
 
 def control_chars(sensors):
     raise RuntimeError("bad\x00byte \x1b[31mred\x1b[0m")
+
+
+# -- factories (MODULE:NAME()): a fresh actor for every trajectory ------------
+class Counter:
+    """Steers by how many steps it has taken: its path depends on its state being fresh."""
+
+    def __init__(self):
+        self.steps = 0
+
+    def __call__(self, sensors):
+        self.steps += 1
+        return [0.5, 0.9 if self.steps > 10 else -0.9]
+
+
+def counter():
+    return Counter()
+
+
+def shared_counter(sensors, _state=Counter()):
+    """The same actor without a factory: its state carries over between trajectories."""
+    return _state(sensors)
+
+
+def factory_raises():
+    raise RuntimeError("no actor today")
+
+
+def factory_not_callable():
+    return 3

@@ -11,6 +11,8 @@ from robotom.actors import CallableActor, load_actor, observe_actor
 from robotom.controller import Controller
 from robotom.errors import ActorError
 from robotom.worlds import Scene, make_world
+from click.testing import CliRunner
+from robotom.cli import main
 
 NEEDS_ALARM = pytest.mark.skipif(not hasattr(signal, "setitimer"), reason="the actor timeout needs SIGALRM")
 
@@ -159,3 +161,39 @@ def test_a_simulation_that_overflows_is_an_error_that_says_so(spec, tmp_path, le
     with pytest.raises(RobotomError, match="left the range of floating point") as info:
         observe_actor(world, actor, Scene.make([[-1e308, 0.0]], starts=[[1e308, 0.0, 0.0]]))
     assert not isinstance(info.value, ActorError)  # the simulator's overflow, not the actor's fault
+
+
+def test_a_factory_gives_every_trajectory_a_fresh_actor():
+    from robotom.worlds import Scene
+
+    world = make_world("car")
+    scene = Scene.make([[100.0, 50.0], [100.0, 50.0]])  # the same experiment twice
+    made = load_actor("helper_actors:counter()", world)
+    traj = observe_actor(world, made, scene)
+    np.testing.assert_array_equal(traj[0], traj[1])  # each starts with its own, fresh state
+    shared = load_actor("helper_actors:shared_counter", world)
+    traj = observe_actor(world, shared, scene)
+    assert not np.allclose(traj[0], traj[1])  # without a factory the state carries over
+
+
+def test_the_lagged_and_delayed_seekers_are_not_the_memoryless_one():
+    from robotom.worlds import Scene
+
+    world = make_world("car")
+    scene = Scene.make([[100.0, 50.0]])
+    plain = observe_actor(world, load_actor("robotom.braitenberg:car_seeker", world), scene)
+    for spec in ("robotom.braitenberg:car_seeker_lag()", "robotom.braitenberg:car_seeker_delay()"):
+        other = observe_actor(world, load_actor(spec, world), scene)
+        assert np.abs(other - plain).max() > 1.0, spec
+        np.testing.assert_array_equal(other, observe_actor(world, load_actor(spec, world), scene))
+
+
+@pytest.mark.parametrize("spec, fragment", [
+    ("helper_actors:factory_raises()", "making an actor raised RuntimeError"),
+    ("helper_actors:factory_not_callable()", "is not callable"),
+    ("helper_actors:nope()", "has no attribute"),
+])
+def test_a_bad_factory_is_a_one_line_error(spec, fragment):
+    r = CliRunner().invoke(main, ["simulate", "--env", "car", "--controller", spec, "--light", "100", "50"])
+    assert r.exit_code == 2 and fragment in r.stderr and "Traceback" not in r.output, r.output
+    assert len(r.stderr.strip().splitlines()) == 1

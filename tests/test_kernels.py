@@ -151,14 +151,32 @@ def test_onestep_heading_residual_wraps_around():
     np.testing.assert_allclose(onestep_residuals(world, params, layers, scene, turned), 0.0, atol=1e-9)
 
 
-@pytest.mark.parametrize("metric", ["delta", "position"])
-def test_distance_kernel_matches_reference(metric):
+@pytest.mark.parametrize("metric", ["delta", "position", "blend"])
+@pytest.mark.parametrize("stride", [1, 3])
+def test_distance_kernel_matches_reference(metric, stride):
     world = make_world("car")
     rng = np.random.default_rng(2)
     layers, params, scene = random_case(world, rng)
     model = rollout(world, params, layers, scene)
     actor = model[0] + rng.normal(0, 0.5, model[0].shape)
-    np.testing.assert_allclose(distance(model, actor, metric), distance_reference(model, actor, metric), rtol=1e-12)
+    if stride > 1:  # a tracker reporting every third frame: the others are NaN
+        actor[:, 1:][:, (np.arange(1, actor.shape[1]) % stride != 0)] = np.nan
+    d = distance(model, actor, metric)
+    assert np.all(np.isfinite(d))
+    np.testing.assert_allclose(d, distance_reference(model, actor, metric), rtol=1e-12)
+
+
+def test_distance_skips_unreported_frames_and_compares_displacements_between_reported_ones():
+    # model moves (1, 0) per step; the actor is seen at frames 0 and 2 only, at (1, 0):
+    # position: |(2,0)-(1,0)| = 1; delta: between frames 0 and 2, |2 - 1| + 0 = 1
+    model = np.zeros((1, 1, 3, 3))
+    model[0, 0, :, 0] = [0.0, 1.0, 2.0]
+    actor = np.zeros((1, 3, 3))
+    actor[0, 1] = np.nan
+    actor[0, 2, 0] = 1.0
+    for metric, want in (("position", 1.0), ("delta", 1.0), ("blend", 2.0)):
+        assert distance(model, actor, metric)[0] == pytest.approx(want)
+        assert distance_reference(model, actor, metric)[0] == pytest.approx(want)
 
 
 def test_delta_distance_is_the_papers_figure_3():

@@ -52,3 +52,18 @@ def test_closest_approach():
     assert closest_approach(traj, points) == pytest.approx([2.0, 3.0])
     # Batched over models: one more leading axis.
     assert closest_approach(np.stack([traj, traj]), points).shape == (2, 2)
+
+
+def test_the_straight_lines_speed_is_not_lengthened_by_tracking_noise():
+    from robotom.prediction import mean_step_length
+
+    rng = np.random.default_rng(0)
+    t = np.arange(151, dtype=float)
+    poses = np.stack([0.3 * t, np.zeros_like(t), np.zeros_like(t)], axis=-1)[None].repeat(8, axis=0)
+    noisy = poses + np.concatenate([np.zeros((8, 1, 3)), rng.normal(0, 0.5, (8, 150, 3))], axis=1)
+    assert mean_step_length(poses) == pytest.approx(0.3)
+    assert mean_step_length(noisy) > 0.6  # every noisy step is longer
+    assert mean_step_length(noisy, window=15) == pytest.approx(0.3, rel=0.05)
+    gaps = poses.copy()
+    gaps[:, 1::2] = np.nan  # a tracker reporting every other frame
+    assert mean_step_length(gaps) == pytest.approx(0.3)

@@ -95,8 +95,11 @@ def test_a_smaller_reproduce_keeps_exactly_its_runs_and_a_world_named_twice_is_r
 def test_finished_runs_of_another_configuration_are_refused_not_mixed_in(smoke):
     out, _ = smoke
     before = (out / "table3.json").read_bytes()
-    for kw in ({"strategy": "paper"}, {"metric": "delta"}, {"seed": 1}):
-        with pytest.raises(RobotomError, match="another scale, strategy, metric or seed"):
+    from robotom.observation import ObservationConfig
+
+    for kw in ({"strategy": "paper"}, {"metric": "delta"}, {"seed": 1},
+               {"observation": ObservationConfig(position_noise=0.5)}):
+        with pytest.raises(RobotomError, match="another scale, strategy, metric, observation or seed"):
             rp.reproduce(out, ["car"], runs=1, scale="smoke", figures=False, **kw)
     assert (out / "table3.json").read_bytes() == before  # nothing rewritten
     assert not any(p.name.endswith("robotom-partial") for p in out.parent.iterdir())  # no work begun

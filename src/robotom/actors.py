@@ -11,7 +11,11 @@ An actor is given as a SPEC:
   timeout for one call (default 10 s) gets an
   :class:`~robotom.errors.ActorError` that names it, and what it prints
   goes to standard error. It should be stateless (it is called once per
-  step, trajectories one after another).
+  step, trajectories one after another);
+* or ``MODULE:NAME()``, a factory: ``NAME()`` is called for a fresh actor
+  (of the kind above) at the start of every trajectory, so actors with
+  state (motor lag, sensor latency, recurrent units) work
+  (:class:`ActorFactory`).
 
 :func:`observe_actor` is the only bridge between actor and observer: it
 returns the actor's poses under the scenes the observer chose.
@@ -57,7 +61,44 @@ class CallableActor:
         return self.fn(sensors)
 
 
-Actor = Controller | CallableActor
+@dataclass(frozen=True)
+class ActorFactory:
+    """``MODULE:NAME()``: ``NAME()`` makes a fresh actor for every trajectory.
+
+    For actors with state: motor lag, sensor latency, a recurrent network.
+    Each trajectory starts from a new instance (``NAME()`` called with no
+    arguments), so one trajectory's state never leaks into the next. What
+    ``NAME()`` returns must be callable as a stateless actor's function is;
+    making it runs user code (what it prints goes to standard error, an
+    exception or ``sys.exit()`` is an :class:`~robotom.errors.ActorError`).
+    """
+
+    make: Callable[[], Any]
+    name: str
+    timeout: float | None = DEFAULT_ACTOR_TIMEOUT
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "timeout", check_timeout(self.timeout))
+
+    def fresh(self) -> CallableActor:
+        """A new instance, as a :class:`CallableActor`."""
+        shown = one_line(self.name)
+
+        def make() -> Any:
+            try:
+                return self.make()
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except BaseException as exc:
+                raise ActorError(f"actor {shown}: making an actor raised {describe_exception(exc)}") from None
+
+        obj = _user_code(shown, "making an actor", make)
+        if not callable(obj):
+            raise ActorError(f"actor {shown}: what {self.name} returned is not callable")
+        return CallableActor(obj, self.name, self.timeout)
+
+
+Actor = Controller | CallableActor | ActorFactory
 
 
 def _user_code(spec: str, what: str, thunk: Callable[[], Any]) -> Any:
@@ -128,6 +169,13 @@ def load_actor(spec: str, world: World, timeout: float | None = DEFAULT_ACTOR_TI
         is_file = False
     if spec.endswith(".json") or is_file:
         return Controller.load(path, world)
+    if spec.endswith("()"):  # MODULE:NAME(): a fresh actor from NAME() for every trajectory
+        made = load_callable(spec[:-2], timeout)
+        factory = ActorFactory(made.fn, spec, timeout)
+        probe = factory.fresh()
+        with GuardedCalls(probe, world.n_outputs) as call:
+            call(np.full(world.n_inputs, 0.5))
+        return factory
     actor = load_callable(spec, timeout)
     with GuardedCalls(actor, world.n_outputs) as call:
         call(np.full(world.n_inputs, 0.5))

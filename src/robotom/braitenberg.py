@@ -16,6 +16,16 @@ exactly.
 * ``epuck_seeker``: crossed excitatory wiring, each sensor drives the
   opposite wheel (the right wheel slightly faster, to break the tie);
 * ``epuck_curving``: crossed wiring with unequal gains, so it spirals in.
+
+Actors with state, given as factories (``MODULE:NAME()``: a fresh actor for
+every trajectory), which no memoryless network the observer fits can
+represent exactly:
+
+* ``car_seeker_lag()``, ``epuck_seeker_lag()``: the seekers with motor lag
+  0.8 (each output moves a fifth of the way to its command per step,
+  :class:`MotorLag`);
+* ``car_seeker_delay()``, ``epuck_seeker_delay()``: the seekers acting on
+  the sensor reading of two steps before (:class:`SensorDelay`).
 """
 
 from __future__ import annotations
@@ -46,6 +56,51 @@ def epuck_seeker(s: np.ndarray) -> list[float]:
 
 def epuck_curving(s: np.ndarray) -> list[float]:
     return [min(1.0, 0.45 + 1.2 * s[1]), min(1.0, 0.15 + 2.4 * s[0])]
+
+
+class MotorLag:
+    """``actor`` whose outputs lag: ``out = lag * out + (1 - lag) * command`` each step, from 0."""
+
+    def __init__(self, actor, lag: float = 0.8) -> None:
+        if not 0.0 <= lag < 1.0:
+            raise ValueError("lag must be in [0, 1)")
+        self.actor, self.lag, self.out = actor, float(lag), None
+
+    def __call__(self, s: np.ndarray) -> list[float]:
+        command = np.asarray(self.actor(s), dtype=np.float64)
+        self.out = (1.0 - self.lag) * command if self.out is None else self.lag * self.out + (1.0 - self.lag) * command
+        return [float(v) for v in self.out]
+
+
+class SensorDelay:
+    """``actor`` acting on the sensor reading of ``steps`` steps before (the first reading until then)."""
+
+    def __init__(self, actor, steps: int = 2) -> None:
+        if steps < 0:
+            raise ValueError("steps must be at least 0")
+        self.actor, self.steps, self.past = actor, int(steps), []
+
+    def __call__(self, s: np.ndarray) -> list[float]:
+        self.past.append(np.array(s, dtype=np.float64))
+        if len(self.past) > self.steps + 1:
+            self.past.pop(0)
+        return self.actor(self.past[0])
+
+
+def car_seeker_lag() -> MotorLag:
+    return MotorLag(car_seeker, 0.8)
+
+
+def epuck_seeker_lag() -> MotorLag:
+    return MotorLag(epuck_seeker, 0.8)
+
+
+def car_seeker_delay() -> SensorDelay:
+    return SensorDelay(car_seeker, 2)
+
+
+def epuck_seeker_delay() -> SensorDelay:
+    return SensorDelay(epuck_seeker, 2)
 
 
 #: name -> world, for the study and the tests

@@ -43,6 +43,7 @@ from .cli_options import (
     FiniteFloat,
     choices_of,
     exploration_names,
+    observation_options,
     metric_names,
     strategy_names,
 )
@@ -186,11 +187,16 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
     click.echo("\n".join(lines), err=True)
 
 
-def _configure(scale: str, env: str, strategy: str | None = None, **observer: Any):
-    """The scale's configuration with the strategy's preset and the options given (the one place)."""
-    from .config import configure, scale_config
+def _configure(scale: str, env: str, strategy: str | None = None, observation: dict[str, Any] | None = None, **observer: Any):
+    """The scale's configuration with the strategy's preset, the observer options and the
+    observation options given (the one place); the frame interval is checked against the world."""
+    from .config import configure, observing, scale_config, strategy_for
 
-    return configure(scale_config(scale, env), strategy, **observer)
+    config = observing(scale_config(scale, env), **(observation or {}))
+    config = configure(config, strategy_for(strategy, config.observation), **observer)
+    world = _world(env)
+    config.observation.stride(world.dt, world.steps)
+    return config
 
 
 @main.command()
@@ -201,7 +207,8 @@ def _configure(scale: str, env: str, strategy: str | None = None, **observer: An
 @STRATEGY
 @METRIC
 @EXPLORATION
-def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None) -> None:
+@observation_options
+def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, observation: dict[str, Any]) -> None:
     """Actor learning, then EEA, then exploitation; writes OUT/report.json."""
     from . import pipeline
     from .progress import TerminalProgress
@@ -209,7 +216,7 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
     from .outdir import Output
 
     world = _world(env)
-    config = _configure(scale, env, strategy, metric=metric, exploration=exploration)
+    config = _configure(scale, env, strategy, observation, metric=metric, exploration=exploration)
     with Output(out) as place:  # checked and locked before any work
         bar = TerminalProgress()
         t0 = time.monotonic()
@@ -238,7 +245,8 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @STRATEGY
 @METRIC
 @EXPLORATION
-def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None) -> None:
+@observation_options
+def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, observation: dict[str, Any]) -> None:
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
@@ -248,7 +256,7 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
 
     world = _world(env)
     config = _configure(
-        scale, env, strategy, trajectories=trajectories, generations=generations, metric=metric,
+        scale, env, strategy, observation, trajectories=trajectories, generations=generations, metric=metric,
         exploration=exploration, lm_iterations=iterations,
     )
     with Output(out) as place:  # checked and locked before any work
@@ -336,7 +344,8 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @ITERATIONS
 @SCALE
 @click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
-def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out) -> None:
+@observation_options
+def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, observation) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
     from .actors import load_actor
@@ -345,7 +354,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     from .progress import TerminalProgress
 
     world = _world(env)
-    config = _configure(scale, env, trajectories=trajectories, generations=generations, lm_iterations=iterations)
+    config = _configure(scale, env, None, observation, trajectories=trajectories, generations=generations, lm_iterations=iterations)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration])
     with Output(out, "study") if out is not None else contextlib.nullcontext() as place:  # checked and locked before any work
@@ -384,7 +393,8 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
 @STRATEGY
 @METRIC
 @click.option("--verbose", is_flag=True, help="Print a line per finished run.")
-def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy, metric, verbose) -> None:
+@observation_options
+def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy, metric, verbose, observation) -> None:
     """Table 3, Figures 7-12 and EEA vs random, over several runs per world."""
     import os
 
@@ -394,8 +404,12 @@ def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy
     env_list = [e.strip() for e in envs.split(",") if e.strip()]
     if not env_list:
         raise click.BadParameter("no world given", param_hint="--envs")
+    from .config import observing, scale_config
+
+    seen = observing(scale_config("smoke", env_list[0]), **observation).observation  # checked before any work
     for e in env_list:
-        _world(e)
+        w = _world(e)
+        seen.stride(w.dt, w.steps)
     if address and executor != "ray":
         raise click.BadParameter("--address needs --executor ray", param_hint="--address")
     workers = workers or os.cpu_count() or 1
@@ -408,7 +422,7 @@ def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy
             click.echo(f"\n{done}/{total} runs done ({time.monotonic() - t0:.0f} s)", err=True)
 
     try:
-        result = rp.reproduce(out, env_list, runs, scale, seed, workers, executor, address, strategy, metric, progress)
+        result = rp.reproduce(out, env_list, runs, scale, seed, workers, executor, address, strategy, metric, progress, observation=seen)
     finally:
         bar.close()
     click.echo(rp.table3_markdown(result["table3"]))

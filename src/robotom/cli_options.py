@@ -93,10 +93,12 @@ class StrategyOption(click.Option):
     """``--strategy``: its help lists every registered strategy with its description."""
 
     def get_help_record(self, ctx: click.Context) -> tuple[str, str] | None:
+        from .config import NOISY_DEFAULT_STRATEGY
         from .strategies import DEFAULT_STRATEGY, STRATEGIES
 
         parts = "; ".join(f"'{n}' {s.description}" for n, s in STRATEGIES.items())
-        self.help = f"{self.help_prefix}: {parts}. [default: {DEFAULT_STRATEGY}]"
+        self.help = (f"{self.help_prefix}: {parts}. [default: {DEFAULT_STRATEGY} on exact poses, "
+                     f"{NOISY_DEFAULT_STRATEGY} with any --position-noise, --heading-noise, --positions-only or --frame-interval]")
         return super().get_help_record(ctx)
 
     help_prefix = "Observer search"
@@ -106,9 +108,37 @@ ENV = click.option("--env", "env", required=True, metavar="ENV", help="World: ca
 
 METRIC = click.option("--metric", type=RegistryChoice(metric_names), default=None, help="How models are compared with the actor's trajectories: 'delta' is the paper's per-step dx, dy of free-running models (Figure 3); 'position' compares positions at equal times; 'blend' adds both; 'onestep' puts the model at each observed pose and compares its next pose. [default: position]")
 STRATEGY = click.option("--strategy", cls=StrategyOption, type=RegistryChoice(strategy_names), default=None)
-ITERATIONS = click.option("--iterations", type=click.IntRange(min=1, max=10**6), default=None, help="Strategy lm: Levenberg-Marquardt iterations per EEA cycle. [default: the scale's]")
+ITERATIONS = click.option("--iterations", type=click.IntRange(min=1, max=10**6), default=None, help="Strategies lm, oe: Levenberg-Marquardt iterations per EEA cycle. [default: the scale's]")
 EXPLORATION = click.option("--exploration", type=RegistryChoice(exploration_names), default=None, help="Next light: where the models disagree most (eea) or at random. [default: eea]")
 SCALE = click.option("--scale", type=RegistryChoice(scale_names), default="quick", show_default=True, help="smoke: seconds, learns little; quick: the default; paper: the paper's sizes.")
+
+
+def observation_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--position-noise``, ``--heading-noise``, ``--positions-only``, ``--frame-interval``:
+    what the observer sees of the actor (:mod:`robotom.observation`); the command gets them as
+    one ``observation`` dict of the values given."""
+    options = [
+        click.option("--position-noise", type=FiniteFloat(min=0, max=1e4), default=None, metavar="CM",
+                     help="Tracking noise: standard deviation (cm) of Gaussian noise on every observed x and y. [default: 0]"),
+        click.option("--heading-noise", type=FiniteFloat(min=0, max=1e4), default=None, metavar="RAD",
+                     help="Standard deviation (rad) of Gaussian noise on every observed heading. [default: 0]"),
+        click.option("--positions-only", is_flag=True, default=False,
+                     help="The observer sees no heading (a camera tracking a dot); it infers it."),
+        click.option("--frame-interval", type=FiniteFloat(min=0, max=1e6, min_open=True), default=None, metavar="S",
+                     help="The tracker reports a position every S seconds, a multiple of the world's step. [default: every step]"),
+    ]
+
+    def wrapper(*args: Any, position_noise: Any, heading_noise: Any, positions_only: bool, frame_interval: Any, **kw: Any) -> Any:
+        observation = {"position_noise": position_noise, "heading_noise": heading_noise,
+                       "positions_only": positions_only or None, "frame_interval": frame_interval}
+        return f(*args, observation=observation, **kw)
+
+    import functools
+
+    wrapped = functools.update_wrapper(wrapper, f)
+    for option in reversed(options):
+        wrapped = option(wrapped)
+    return wrapped
 
 
 def choices_of(source: Callable[[], Sequence[str]]):

@@ -29,6 +29,7 @@ from typing import Any, TypeVar
 from .actor_learning import ActorConfig
 from .errors import RobotomError
 from .exploitation import ExploitConfig
+from .observation import ObservationConfig
 from .observer_config import ObserverConfig
 from .strategies import get_strategy
 
@@ -55,6 +56,8 @@ class RunConfig:
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     exploit: ExploitConfig = field(default_factory=ExploitConfig)
     n_heldout: int = 20  #: held-out lights for prediction errors
+    #: what the observer sees of the actor (:mod:`robotom.observation`; default: every pose exactly)
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
 
     def __post_init__(self) -> None:
         if self.n_heldout < 1:
@@ -85,6 +88,28 @@ def scale_config(scale: str, env: str) -> RunConfig:
             n_heldout=5,
         )
     return RunConfig(observer=ObserverConfig(generations=generations, lm_iterations=LM_ITERATIONS[scale]))
+
+
+def observing(config: RunConfig, **fields: Any) -> RunConfig:
+    """``config`` seeing the actor through the given observation fields (``None`` values ignored)."""
+    given = {k: v for k, v in fields.items() if v is not None}
+    known = {f.name for f in dataclasses.fields(ObservationConfig)}
+    unknown = sorted(set(given) - known)
+    if unknown:
+        raise RobotomError(f"unknown observation setting(s) {', '.join(unknown)}")
+    return dataclasses.replace(config, observation=dataclasses.replace(config.observation, **given))
+
+
+#: the strategy used when none is named and the observer does not see exact poses
+NOISY_DEFAULT_STRATEGY = "oe"
+
+
+def strategy_for(strategy: str | None, observation: ObservationConfig) -> str | None:
+    """The strategy named, or, when none is, ``oe`` for an observation that is not exact
+    (``lm``'s one-step fit is exact on exact poses and biased on noisy ones); None: the default."""
+    if strategy is None and not observation.exact:
+        return NOISY_DEFAULT_STRATEGY
+    return strategy
 
 
 def configure(config: RunConfig, strategy: str | None = None, **observer: Any) -> RunConfig:

@@ -188,23 +188,30 @@ def distance_kernel(model, actor, metric, out):
     ``metric`` 0 ("delta", Figure 3): sum over scenes and steps of
     |dx_model - dx_actor| + |dy_model - dy_actor|; 1 ("position"): sum of the
     Euclidean distances between positions at equal times; 2 ("blend"): the
-    sum of both. ``out`` is (P,).
+    sum of both. ``out`` is (P,). A frame where the actor's x is NaN was not
+    reported (:mod:`robotom.observation`) and is skipped; displacements are
+    then taken between consecutive reported frames. (A NaN in a model is
+    not skipped: it makes its distance NaN.)
     """
     n_p, n_k, n_t = model.shape[0], model.shape[1], model.shape[2]
     for p in prange(n_p):
         s = 0.0
         for k in range(n_k):
+            prev = 0
             for t in range(1, n_t):
+                if actor[k, t, 0] != actor[k, t, 0]:  # not reported
+                    continue
                 if metric != 1:
-                    dxm = model[p, k, t, 0] - model[p, k, t - 1, 0]
-                    dym = model[p, k, t, 1] - model[p, k, t - 1, 1]
-                    dxa = actor[k, t, 0] - actor[k, t - 1, 0]
-                    dya = actor[k, t, 1] - actor[k, t - 1, 1]
+                    dxm = model[p, k, t, 0] - model[p, k, prev, 0]
+                    dym = model[p, k, t, 1] - model[p, k, prev, 1]
+                    dxa = actor[k, t, 0] - actor[k, prev, 0]
+                    dya = actor[k, t, 1] - actor[k, prev, 1]
                     s += abs(dxm - dxa) + abs(dym - dya)
                 if metric != 0:
                     ex = model[p, k, t, 0] - actor[k, t, 0]
                     ey = model[p, k, t, 1] - actor[k, t, 1]
                     s += math.sqrt(ex * ex + ey * ey)
+                prev = t
         out[p] = s
 
 

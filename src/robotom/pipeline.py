@@ -28,9 +28,10 @@ Both are chains of the public phase functions, which ``robotom study`` and
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -40,9 +41,11 @@ from .actors import Actor, observe_actor
 from .config import RunConfig
 from .controller import Controller
 from .checkpoint import Checkpoint
+from .errors import RobotomError
 from .eea import EEAResult, HeldoutHook, Hook, Observer, ProgressHook
 from .exploitation import ExploitResult, exploit
 from . import runfolder
+from .observation import observe_track
 from .placement import decode, random_placements
 from .prediction import ensemble_mean, ensemble_spread, mean_step_length, prediction_error, straight_line
 from .rollout import rollout
@@ -57,8 +60,10 @@ class Outcome:
     exploitation: ExploitResult | None = None
 
 
-#: the generators one seed becomes, in the order they are spawned
-GENERATORS = ("actor", "observer", "heldout")
+#: the generators one seed becomes, in the order they are spawned (a
+#: SeedSequence's i-th child does not depend on how many follow, so adding
+#: one at the end leaves the others' numbers as they were)
+GENERATORS = ("actor", "observer", "heldout", "observation")
 
 
 def generators(seed: int | np.random.SeedSequence) -> dict[str, np.random.Generator]:
@@ -68,10 +73,18 @@ def generators(seed: int | np.random.SeedSequence) -> dict[str, np.random.Genera
     return {n: np.random.default_rng(c) for n, c in zip(GENERATORS, children)}
 
 
-def heldout_errors(world: World, result: EEAResult, scene: Scene, actual: np.ndarray) -> dict[str, Any]:
-    """Prediction errors on held-out lights: best model, ensemble, straight line."""
+def heldout_errors(
+    world: World, result: EEAResult, scene: Scene, actual: np.ndarray, exact: bool = True
+) -> dict[str, Any]:
+    """Prediction errors on held-out lights: best model, ensemble, straight line.
+
+    The straight line's speed is the bank's mean step length; when the
+    observer's track is noisy (``exact`` False) it is measured over a tenth
+    of the path, so that noise does not make the baseline overshoot.
+    """
     pred = rollout(world, result.ensemble, result.layers, scene)
-    sle = straight_line(scene, world.steps, mean_step_length(result.trajectories))
+    window = 1 if exact else max(1, world.steps // 10)
+    sle = straight_line(scene, world.steps, mean_step_length(result.trajectories, window))
     per = {
         "straight_line": prediction_error(sle, actual),
         "tom_single": prediction_error(pred[0], actual),
@@ -128,8 +141,13 @@ def observer_phase(
     progress: Progress | None = None,
     checkpoint: str | Path | None = None,
     hooks: Sequence[Hook] = (),
+    tracker_rng: np.random.Generator | None = None,
 ) -> tuple[EEAResult, dict[str, Any]]:
     """Steps 2-3: EEA against ``actor``, then its held-out errors (:func:`heldout_errors`).
+
+    The observer sees the actor through ``config.observation``
+    (:func:`tracker`, noise from ``tracker_rng``); held-out errors are
+    always against the actor's exact poses.
 
     The loop's hooks: held-out error per cycle, then the checkpoint (if
     ``checkpoint``), then progress, then any ``hooks`` given.
@@ -140,8 +158,37 @@ def observer_phase(
     if progress is not None:
         chain.append(ProgressHook(progress))
     chain.extend(hooks)
-    result = Observer(world, config.observer).run(lambda s: observe_actor(world, actor, s), rng, chain)
-    return result, heldout_errors(world, result, *heldout)
+    see = tracker(world, config, tracker_rng)
+    result = Observer(world, config.observer).run(lambda s: see(s, observe_actor(world, actor, s)), rng, chain)
+    return result, heldout_errors(world, result, *heldout, exact=config.observation.exact)
+
+
+def tracker(world: World, config: RunConfig, rng: np.random.Generator | None) -> Callable[[Scene, np.ndarray], np.ndarray]:
+    """What the observer sees of exact poses under a scene: ``config.observation``'s track.
+
+    Each trajectory's noise comes from its own generator, seeded by one
+    draw from ``rng`` and the trajectory's scene (light, trap, start), so a
+    run resumed from a checkpoint sees the same noise as one that was not
+    stopped. The frame interval is checked here, before any work.
+    """
+    obs = config.observation
+    obs.stride(world.dt, world.steps)
+    if obs.exact:
+        return lambda scene, poses: poses
+    if rng is None:
+        raise RobotomError("a noisy observation needs a generator")
+    base = [int(x) for x in rng.integers(0, 2**63, size=2)]
+
+    def see(scene: Scene, poses: np.ndarray) -> np.ndarray:
+        out = np.empty_like(poses)
+        for i in range(len(scene)):
+            key = np.concatenate([scene.lights[i], scene.traps[i], scene.starts[i]]).astype("<f8").tobytes()
+            words = np.frombuffer(hashlib.blake2b(key, digest_size=16).digest(), dtype="<u4")
+            ss = np.random.SeedSequence(entropy=base, spawn_key=tuple(int(w) for w in words))
+            out[i] = observe_track(poses[i : i + 1], obs, world.dt, np.random.default_rng(ss))[0]
+        return out
+
+    return see
 
 
 def exploit_phase(
@@ -190,7 +237,9 @@ def run(
     gens = generators(seed)
     actor, actor_record = actor_phase(world, config, gens["actor"], progress)
     held = heldout_phase(world, actor, config, gens["heldout"])
-    result, held_errors = observer_phase(world, actor, config, gens["observer"], held, progress, checkpoint)
+    result, held_errors = observer_phase(
+        world, actor, config, gens["observer"], held, progress, checkpoint, tracker_rng=gens["observation"]
+    )
     ex = exploit_phase(world, actor, result, config, progress)
     report = base_report(world, seed, config, "run")
     report["errors"] = ex.summary()
@@ -211,7 +260,9 @@ def observe(
     """EEA against a given actor, with held-out prediction errors."""
     gens = generators(seed)
     held = heldout_phase(world, actor, config, gens["heldout"])
-    result, held_errors = observer_phase(world, actor, config, gens["observer"], held, progress, checkpoint)
+    result, held_errors = observer_phase(
+        world, actor, config, gens["observer"], held, progress, checkpoint, tracker_rng=gens["observation"]
+    )
     report = base_report(world, seed, config, "observe")
     report["actor"] = {"spec": getattr(actor, "name", "controller")}
     report["heldout"] = held_errors

@@ -30,10 +30,34 @@ def ensemble_spread(pred: np.ndarray) -> np.ndarray:
     return np.linalg.norm(pred[..., :2] - mean[None], axis=-1).mean(axis=(0, 2))
 
 
-def mean_step_length(trajectories: np.ndarray) -> float:
-    """Mean distance per step over observed trajectories ``(K, T + 1, >=2)``."""
-    steps = np.linalg.norm(np.diff(trajectories[..., :2], axis=-2), axis=-1)
-    return float(steps.mean())
+def mean_step_length(trajectories: np.ndarray, window: int = 1) -> float:
+    """Mean distance per step over observed trajectories ``(K, T + 1, >=2)``.
+
+    Frames a tracker did not report (NaN, :mod:`robotom.observation`) are
+    skipped: a displacement between reported frames ``m`` steps apart
+    counts as ``m`` steps. With ``window`` > 1 displacements are taken
+    between reported frames at least ``window`` steps apart, so that
+    tracking noise does not lengthen every step (the sum of noisy steps
+    grows with the noise, a displacement over many steps hardly does).
+    """
+    trajectories = np.asarray(trajectories)
+    seen = ~np.isnan(trajectories[..., 0])
+    if seen.all() and window <= 1:
+        steps = np.linalg.norm(np.diff(trajectories[..., :2], axis=-2), axis=-1)
+        return float(steps.mean())
+    length = frames = 0.0
+    for k in range(trajectories.shape[0]):
+        t = np.flatnonzero(seen[k])
+        if window > 1 and t.size:
+            keep = [t[0]]
+            for i in t[1:]:
+                if i - keep[-1] >= window:
+                    keep.append(i)
+            t = np.asarray(keep)
+        if t.size > 1:
+            length += float(np.linalg.norm(np.diff(trajectories[k, t, :2], axis=0), axis=-1).sum())
+            frames += float(t[-1] - t[0])
+    return length / frames if frames else 0.0
 
 
 def straight_line(scene: Scene, steps: int, step_length: float) -> np.ndarray:

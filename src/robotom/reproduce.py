@@ -33,6 +33,7 @@ Ctrl-C and SIGTERM end the workers too.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import zlib
@@ -43,10 +44,11 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import runfolder
-from .config import configure, scale_config
+from .config import configure, scale_config, strategy_for
 from .errors import RobotomError
 from .executors import execute_local, execute_ray
 from .io import atomic_write_json, atomic_write_text, to_json
+from .observation import ObservationConfig
 from .progress import Progress
 from .tables import (  # noqa: F401  (re-exported: the tables are part of what reproduce makes)
     PAPER_TABLE3,
@@ -68,6 +70,7 @@ class Task:
     scale: str
     strategy: str | None = None
     metric: str | None = None
+    observation: ObservationConfig = ObservationConfig()
 
     @property
     def run_dir(self) -> Path:
@@ -83,7 +86,8 @@ class Task:
 
 
 def _config(task: Task):
-    return configure(scale_config(task.scale, task.env), task.strategy, metric=task.metric)
+    config = configure(scale_config(task.scale, task.env), strategy_for(task.strategy, task.observation), metric=task.metric)
+    return dataclasses.replace(config, observation=task.observation)
 
 
 def check_finished(task: Task, where: str | Path | None = None) -> None:
@@ -106,7 +110,7 @@ def check_finished(task: Task, where: str | Path | None = None) -> None:
         name = f"runs/{task.env}/{task.run_dir.name}"
         place = f"{where}/{name}" if where is not None else str(task.run_dir)
         raise RobotomError(
-            f"{place} was made with another scale, strategy, metric or seed; "
+            f"{place} was made with another scale, strategy, metric, observation or seed; "
             f"use another --out, or delete {where if where is not None else 'it'} to redo"
             + (f" (and {Path(task.out)})" if where is not None else "")
         )
@@ -212,8 +216,14 @@ def reproduce(
     metric: str | None = None,
     progress: Progress | None = None,
     figures: bool = True,
+    observation: ObservationConfig | None = None,
 ) -> dict[str, Any]:
-    """Every run, then Table 3, the active-vs-passive table and the figures."""
+    """Every run, then Table 3, the active-vs-passive table and the figures.
+
+    ``observation`` is what the observer sees of the actor in every run
+    (:mod:`robotom.observation`; default: every pose exactly, as the paper).
+    """
+    observation = observation if observation is not None else ObservationConfig()
     from .worlds import make_world
 
     for env in envs:
@@ -228,7 +238,7 @@ def reproduce(
         raise RobotomError(f"--envs names a world twice ({', '.join(envs)}): each world's runs are counted once")
     with Output(out, "reproduce") as place:
         def tasks_in(folder: Path) -> list[Task]:
-            return [Task(str(folder), env, r, seed, scale, strategy, metric) for env in envs for r in range(runs)]
+            return [Task(str(folder), env, r, seed, scale, strategy, metric, observation) for env in envs for r in range(runs)]
 
         _config(tasks_in(place.path)[0])  # a bad strategy or metric fails before any work
         for folder in (place.path, place.partial_path):  # and so do runs of another configuration

@@ -150,7 +150,9 @@ def bank_distance(
     residuals, :func:`onestep_residuals`).
     """
     if metric == "onestep":
-        return np.abs(onestep_residuals(world, params, layers, scene, traj)).sum(axis=(1, 2, 3))
+        from .observation import fill_track
+
+        return np.abs(onestep_residuals(world, params, layers, scene, fill_track(traj))).sum(axis=(1, 2, 3))
     return distance(rollout(world, params, layers, scene), traj, metric)
 
 
@@ -164,12 +166,17 @@ def distance_reference(model: np.ndarray, actor: np.ndarray, metric: str) -> np.
     if metric not in METRICS:
         raise ValueError(f"unknown metric {metric!r}")
     total = np.zeros(model.shape[0])
-    if metric in ("delta", "blend"):
-        dm = np.diff(model[..., :2], axis=-2)
-        da = np.diff(actor[..., :2], axis=-2)
-        total += np.abs(dm - da).sum(axis=(-1, -2, -3))
-    if metric in ("position", "blend"):
-        total += np.linalg.norm(model[..., 1:, :2] - actor[..., 1:, :2], axis=-1).sum(axis=(-1, -2))
+    seen = ~np.isnan(actor[..., 0])  # (K, T+1): frames the tracker reported (frame 0 always)
+    for k in range(actor.shape[0]):
+        t = np.flatnonzero(seen[k])
+        t = t[t > 0] if t.size and t[0] == 0 else t
+        prev = np.concatenate([[0], t[:-1]])
+        if metric in ("delta", "blend"):
+            dm = model[:, k, t, :2] - model[:, k, prev, :2]
+            da = actor[k, t, :2] - actor[k, prev, :2]
+            total += np.abs(dm - da).sum(axis=(-1, -2))
+        if metric in ("position", "blend"):
+            total += np.linalg.norm(model[:, k, t, :2] - actor[k, t, :2], axis=-1).sum(axis=-1)
     return total
 
 

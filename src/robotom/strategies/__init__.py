@@ -11,7 +11,7 @@ they would a world::
     from robotom.strategies import register_strategy
     register_strategy(MyStrategy())   # then ObserverConfig(strategy="mine")
 
-Built in: ``lm`` (the default), ``paper``, ``islands``, ``restarts``, ``cmaes``.
+Built in: ``lm`` (the default), ``oe`` (output error), ``paper``, ``islands``, ``restarts``, ``cmaes``.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from .base import ROBUST_ES, Bank, Problem, Strategy
 from .cmaes import CMAConfig, CMAStrategy
 from .islands import IslandsStrategy
 from .lm import LMStrategy
+from .oe import OEStrategy
 from .paper import PaperStrategy
 from .restarts import RestartsStrategy
 
@@ -55,7 +56,7 @@ def strategy_names() -> tuple[str, ...]:
     return tuple(STRATEGIES)
 
 
-for _s in (LMStrategy(), RestartsStrategy(), IslandsStrategy(), PaperStrategy(), CMAStrategy()):
+for _s in (LMStrategy(), OEStrategy(), RestartsStrategy(), IslandsStrategy(), PaperStrategy(), CMAStrategy()):
     register_strategy(_s)
 
 __all__ = [

@@ -16,11 +16,12 @@ restart (as in ``restarts``). The budget counts LM iterations per cycle
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from ..lm import lm_iterate
+from ..observation import fill_track
 from ..rollout import onestep_residuals
 from .base import Bank, Problem, Strategy, finite
 
@@ -33,6 +34,44 @@ class LMIsland:
     damping: float  #: Marquardt's lambda after the last iteration
     fitness: float = np.inf  #: bank distance (inf until evaluated)
     phases: int = 0  #: estimation phases done
+
+
+def onestep_residual_fn(problem: Problem, bank: Bank) -> Callable[[np.ndarray], np.ndarray]:
+    """One-step residuals ``(P, R)`` on the bank; a track that lacks poses is filled first
+    (:func:`robotom.observation.fill_track`: interpolated frames, heading from the direction of travel)."""
+    world, layers = problem.world, problem.layers
+    traj = fill_track(bank.traj)
+
+    def residuals(params: np.ndarray) -> np.ndarray:
+        return onestep_residuals(world, params, layers, bank.scene, traj).reshape(params.shape[0], -1)
+
+    return residuals
+
+
+def iterate(
+    problem: Problem,
+    bank: Bank,
+    params: np.ndarray,
+    damping: np.ndarray,
+    residuals: Callable[[np.ndarray], np.ndarray],
+    budget: int,
+    trace: list[float] | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``budget`` LM iterations on ``residuals``; returns parameters, dampings and bank distances.
+
+    With ``trace``, the best bank distance per trajectory after every iteration is appended.
+    """
+    k = len(bank)
+    fit = problem.distance(bank)
+    last: list[np.ndarray] = []  # the bank distances after the latest iteration
+
+    def record(p: np.ndarray, _cost: np.ndarray) -> None:
+        if trace is not None:
+            last[:] = [fit(p)]
+            trace.append(float(np.nan_to_num(last[0], nan=np.inf).min()) / k)
+
+    params, damping, _ = lm_iterate(params, damping, residuals, budget, problem.config.lm, record)
+    return params, damping, finite(last[0] if last else fit(params))
 
 
 class LMStrategy(Strategy):
@@ -66,29 +105,10 @@ class LMStrategy(Strategy):
         trace: list[float] | None = None,
     ) -> list[LMIsland]:
         """``budget`` LM iterations of every island on the bank (no randomness inside)."""
-        k = len(bank)
-        fit = problem.distance(bank)
-        world, layers = problem.world, problem.layers
-
-        def residuals(params: np.ndarray) -> np.ndarray:
-            return onestep_residuals(world, params, layers, bank.scene, bank.traj).reshape(params.shape[0], -1)
-
-        last: list[np.ndarray] = []  # the bank distances after the latest iteration
-
-        def record(params: np.ndarray, _cost: np.ndarray) -> None:
-            if trace is not None:
-                last[:] = [fit(params)]
-                trace.append(float(np.nan_to_num(last[0], nan=np.inf).min()) / k)
-
-        params, damping, _ = lm_iterate(
-            np.stack([s.weights for s in islands]),
-            np.array([s.damping for s in islands]),
-            residuals,
-            budget,
-            problem.config.lm,
-            record,
-        )
-        f = finite(last[0] if last else fit(params))
+        params = np.stack([s.weights for s in islands])
+        damping = np.array([s.damping for s in islands])
+        residuals = onestep_residual_fn(problem, bank)
+        params, damping, f = iterate(problem, bank, params, damping, residuals, budget, trace)
         return [LMIsland(params[i].copy(), float(damping[i]), float(f[i]), s.phases + 1) for i, s in enumerate(islands)]
 
     def candidates(self, island: LMIsland) -> tuple[np.ndarray, np.ndarray]:

@@ -206,8 +206,11 @@ class World:
         traj[:, 0] = scene.starts
         # Every call is protected: whatever the actor returns, raises or does
         # (sys.exit, printing, never returning) ends in an ActorError naming it.
-        with GuardedCalls(policy, self.n_outputs) as call:
-            for i in range(k):
+        # An actor factory (robotom.actors.ActorFactory) gives a fresh actor,
+        # with fresh state, for every trajectory.
+        fresh = getattr(policy, "fresh", None)
+        for i in range(k):
+            with GuardedCalls(fresh() if fresh is not None else policy, self.n_outputs) as call:
                 pose = scene.starts[i].copy()
                 for t in range(steps):
                     sensors = self.sense(pose, scene.lights[i], scene.traps[i])

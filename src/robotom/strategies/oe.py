@@ -1,0 +1,96 @@
+"""``oe``: output error, Levenberg-Marquardt on free-running positions against the track.
+
+``lm`` fits one-step residuals: the model is put at every observed pose and
+its next pose compared with the next observation. That is exact on exact
+poses, but with a tracker's noise the model's *inputs* (the sensed light,
+computed from a noisy pose) are noisy too, and the fit is biased (errors
+in variables); without a heading it must guess one, and a learned actor
+that drives backwards gets it wrong by pi.
+
+``oe`` fits what the observer actually saw: every model is rolled out
+free-running from the known start under each bank light (as the paper's
+ES does), and the residuals are its positions minus the reported
+positions, at the reported frames only (:mod:`robotom.observation`). With
+Gaussian tracking noise that is the maximum-likelihood fit, and it needs no
+heading and no frame between reports. Free-running fits of a whole path
+have local minima where the ES strategies stall, so each fresh start (and
+each restart) fits the output error over a horizon that grows with the
+estimation phases it has done, from a tenth of the path in its first to
+all of it from its fourth on (:data:`HORIZON_STAGES`). (A warm start from ``lm``'s
+one-step fit of the filled track was tried and is worse: from noisy
+positions a few millimetres apart the inferred heading is noise.) Islands are
+ranked and restarted as in ``lm``. On exact poses ``lm`` is exact and
+``oe`` is not needed (a chaotic actor makes the whole path's output error
+a needle): the command line uses ``oe`` by default only when the
+observation is not exact.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..rollout import rollout
+from .base import Bank, Problem
+from .lm import LMIsland, LMStrategy, iterate
+
+#: horizons (fractions of the path) of a fresh island's output-error stages
+HORIZON_STAGES = (0.1, 0.25, 0.5, 1.0)
+
+
+def output_residual_fn(problem: Problem, bank: Bank, horizon: int) -> Callable[[np.ndarray], np.ndarray]:
+    """Residuals ``(P, R)``: free-running positions minus the track's, over steps ``1..horizon``.
+
+    Frames the tracker did not report give a residual of 0; a model that
+    blows up gives NaN (its cost is then infinite).
+    """
+    world, layers = problem.world, problem.layers
+    obs = bank.traj[:, 1 : horizon + 1, :2]
+    seen = np.isfinite(obs[..., 0]) & np.isfinite(obs[..., 1])
+    target = np.where(seen[..., None], obs, 0.0)
+    mask = seen[None, ..., None].astype(np.float64)
+
+    def residuals(params: np.ndarray) -> np.ndarray:
+        pred = rollout(world, params, layers, bank.scene)[:, :, 1 : horizon + 1, :2]
+        return ((pred - target) * mask).reshape(params.shape[0], -1)
+
+    return residuals
+
+
+class OEStrategy(LMStrategy):
+    name = "oe"
+    description = "output error: Levenberg-Marquardt on free-running positions against the track"
+
+    def estimate(
+        self,
+        problem: Problem,
+        islands: Sequence[LMIsland],
+        bank: Bank,
+        budget: int,
+        rng: np.random.Generator,
+        trace: list[float] | None = None,
+    ) -> list[LMIsland]:
+        """``budget`` LM iterations of every island (warm start and stages for fresh ones; no randomness)."""
+        steps = bank.traj.shape[1] - 1
+        params = np.stack([s.weights for s in islands])
+        damping = np.array([s.damping for s in islands])
+        # each island's horizon grows with the phases it has done (:data:`HORIZON_STAGES`)
+        stage = np.array([min(s.phases, len(HORIZON_STAGES) - 1) for s in islands])
+        fit = problem.distance(bank)
+        f = np.full(len(islands), np.inf)
+        traces: list[list[float]] = []  # per group: the best bank distance per trajectory, each iteration
+        for j in np.unique(stage):
+            idx = np.flatnonzero(stage == j)
+            horizon = max(1, int(round(HORIZON_STAGES[j] * steps)))
+            p, d = params[idx], damping[idx]
+            traced: list[float] = []
+            if budget > 0:
+                p, d, _ = iterate(problem, bank, p, d, output_residual_fn(problem, bank, horizon), budget, traced)
+            params[idx], damping[idx] = p, d
+            fp = fit(p)
+            f[idx] = np.where(np.isnan(fp), np.inf, fp)
+            traces.append(traced)
+        if trace is not None and traces:
+            trace.extend(min(vals) for vals in zip(*traces))
+        return [LMIsland(params[i].copy(), float(damping[i]), float(f[i]), s.phases + 1) for i, s in enumerate(islands)]
