@@ -32,7 +32,7 @@ def test_run_is_its_phases_chained(tmp_path):
     np.testing.assert_array_equal(whole.eea.models, result.models)
     assert whole.report["heldout"] == held_errors
     assert whole.report["errors"] == ex.summary()
-    assert whole.report["actor"] == record
+    assert {k: v for k, v in whole.report["actor"].items() if k != "predictability"} == record
     # observe() against the same actor with the same seed is the same observer.
     obs = pipeline.observe(world, actor, 3, config)
     np.testing.assert_array_equal(obs.eea.models, result.models)
@@ -52,3 +52,19 @@ def test_write_outcome_writes_a_run_folder(tmp_path):
     assert sorted(p.name for p in (tmp_path / "out" / "models").iterdir()) == sorted(
         ["best.json"] + [f"model_{i}.json" for i in range(n)]
     )
+
+
+def test_predictability_tells_how_long_a_network_actor_can_be_predicted_at_all(learned_actor):
+    from robotom.actors import load_actor
+    from robotom.placement import decode, random_placements
+    from robotom.worlds import make_world
+
+    world = make_world("epuck")
+    actor, _ = learned_actor("epuck", 0)
+    scene = decode(world, random_placements(world, 5, np.random.default_rng(0)))
+    exact = pipeline.predictability(world, actor, scene, eps=0.0)
+    assert exact["share_parting"] == 0 and exact["median_seconds"] is None  # the same weights: never apart
+    far = pipeline.predictability(world, actor, scene, eps=0.5)  # weights changed by half: apart at once
+    assert far["share_parting"] == 1 and 0 < far["median_seconds"] < world.steps * world.dt
+    assert len(far["seconds_per_light"]) == 5
+    assert pipeline.predictability(world, load_actor("robotom.braitenberg:epuck_seeker", world), scene) is None

@@ -16,8 +16,10 @@ trap on the way, about 7 %). An actor is accepted when, for
 ``reach_radius`` of the light (with trap sensors: for 90 % of them, while
 entering the trap for at most a quarter); otherwise the
 paper's 50 generations are run again from a fresh population, up to
-``attempts`` times, and the best attempt is kept. The report says how many
-attempts it took and what the check found.
+``attempts`` times: the first attempt that passes is the actor (if none
+does, the best-scoring one, and ``reach_check.passed`` is false; the
+command line says so). The report says how many attempts it took and what
+the check found.
 """
 
 from __future__ import annotations
@@ -134,10 +136,11 @@ def learn_actor(
     for attempt in range(1, config.attempts + 1):
         ctrl, history = evolve_actor(world, rng, config, progress)
         check = reach_check(world, ctrl, config)
+        if check.passed:  # the first attempt that passes is the actor, whatever failed ones scored
+            best = (check.score(), ctrl, check, history)
+            break
         if best is None or check.score() > best[0]:
             best = (check.score(), ctrl, check, history)
-        if check.passed:
-            break
     _, ctrl, check, history = best  # type: ignore[misc]
     record = {
         "attempts": attempt,

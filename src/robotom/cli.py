@@ -184,6 +184,18 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
     for k in ("straight_line", "tom_single", "tom_ensemble"):
         lines.append(f"  {k:<14} {h[k]['mean']:8.2f}")
     lines.append(f"  (actor's path extent {h['path_extent']:.1f} cm; {seconds:.1f} s)")
+    actor = report.get("actor", {})
+    pred = actor.get("predictability")
+    if pred is not None:
+        n = len(pred["seconds_per_light"])
+        parting = round(pred["share_parting"] * n)
+        when = f"median {pred['median_seconds']:.1f} s" if pred["median_seconds"] is not None else "most never"
+        lines.append(f"actor predictability: a {pred['eps']:g} change of its weights moves its path {pred['gap_cm']:g} cm "
+                     f"on {parting} of {n} held-out lights ({when}); no model can be asked to do better")
+    check = actor.get("reach_check")
+    if isinstance(check, dict) and check.get("passed") is False:
+        lines.append(f"warning: the actor passed its reach check in none of {actor.get('attempts')} attempts; "
+                     "the best-scoring attempt is used")
     click.echo("\n".join(lines), err=True)
 
 

@@ -104,6 +104,45 @@ def heldout_errors(
     return out
 
 
+#: predictability: the relative change of the actor's weights, and the gap (cm) that counts as apart
+PREDICTABILITY_EPS = 1e-9
+PREDICTABILITY_GAP = 1.0
+
+
+def predictability(
+    world: World, actor: Actor, scene: Scene, eps: float = PREDICTABILITY_EPS, gap: float = PREDICTABILITY_GAP
+) -> dict[str, Any] | None:
+    """How far ahead a network actor can be predicted at all, from its own weights.
+
+    Some actors are chaotic: a change far below any model's accuracy moves
+    their paths by centimetres. For each light of ``scene`` this is the time
+    (s) until the actor's path and that of the same actor with every weight
+    changed by a relative ``eps`` (four fixed random sign patterns; the
+    first to part counts) are ``gap`` cm apart, or None if they never are
+    within the path. A model can be asked to match the actor only for about
+    that long. None for an actor that is not a network (no weights to change).
+    """
+    if not isinstance(actor, Controller):
+        return None
+    signs = np.random.default_rng(20240521).choice([-1.0, 1.0], size=(4, actor.params.size))  # fixed, not the run's
+    base = rollout(world, actor.params[None], actor.layers, scene)[0]
+    other = rollout(world, actor.params[None] * (1.0 + eps * signs), actor.layers, scene)
+    apart = np.linalg.norm(other[..., :2] - base[None, ..., :2], axis=-1).max(axis=0)  # (K, T+1)
+    per: list[float | None] = []
+    for k in range(apart.shape[0]):
+        hit = np.flatnonzero(~(apart[k] < gap))  # NaN (a blow-up) counts as apart
+        per.append(None if hit.size == 0 else float(hit[0] * world.dt))
+    times = np.array([np.inf if v is None else v for v in per])
+    median = float(np.median(times))
+    return {
+        "eps": eps,
+        "gap_cm": gap,
+        "seconds_per_light": per,
+        "share_parting": float(np.isfinite(times).mean()),
+        "median_seconds": median if np.isfinite(median) else None,
+    }
+
+
 def spearman(a: np.ndarray, b: np.ndarray) -> float | None:
     """Spearman rank correlation (no ties expected in continuous data)."""
     if a.size < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
@@ -244,7 +283,7 @@ def run(
     report = base_report(world, seed, config, "run")
     report["errors"] = ex.summary()
     report["heldout"] = held_errors
-    report["actor"] = actor_record
+    report["actor"] = {**actor_record, "predictability": predictability(world, actor, held[0])}
     report["history"] = result.history
     return Outcome(report, result, actor, ex)
 
@@ -264,7 +303,7 @@ def observe(
         world, actor, config, gens["observer"], held, progress, checkpoint, tracker_rng=gens["observation"]
     )
     report = base_report(world, seed, config, "observe")
-    report["actor"] = {"spec": getattr(actor, "name", "controller")}
+    report["actor"] = {"spec": getattr(actor, "name", "controller"), "predictability": predictability(world, actor, held[0])}
     report["heldout"] = held_errors
     report["history"] = result.history
     return Outcome(report, result)

@@ -84,6 +84,7 @@ def run_one(world: World, actor: Actor, seed: int, config: RunConfig, threshold:
         "confidence_spearman": held["confidence"]["spearman"],
         "ensemble_members": held["confidence"]["members"],
         "heldout_by_trajectories": [h.get("heldout_best") for h in outcome.report["history"]],
+        "predictability": outcome.report["actor"]["predictability"],
         "seconds": seconds,
     }
 
