@@ -416,9 +416,9 @@ def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy
     env_list = [e.strip() for e in envs.split(",") if e.strip()]
     if not env_list:
         raise click.BadParameter("no world given", param_hint="--envs")
-    from .config import observing, scale_config
+    from .observation import ObservationConfig
 
-    seen = observing(scale_config("smoke", env_list[0]), **observation).observation  # checked before any work
+    seen = ObservationConfig(**{k: v for k, v in observation.items() if v is not None})  # checked before any work
     for e in env_list:
         w = _world(e)
         seen.stride(w.dt, w.steps)

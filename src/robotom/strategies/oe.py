@@ -32,7 +32,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..rollout import rollout
-from .base import Bank, Problem
+from .base import Bank, Problem, finite
 from .lm import LMIsland, LMStrategy, iterate
 
 #: horizons (fractions of the path) of a fresh island's output-error stages
@@ -71,7 +71,7 @@ class OEStrategy(LMStrategy):
         rng: np.random.Generator,
         trace: list[float] | None = None,
     ) -> list[LMIsland]:
-        """``budget`` LM iterations of every island (warm start and stages for fresh ones; no randomness)."""
+        """``budget`` LM iterations of every island over the horizon of its stage (no randomness inside)."""
         steps = bank.traj.shape[1] - 1
         params = np.stack([s.weights for s in islands])
         damping = np.array([s.damping for s in islands])
@@ -86,10 +86,10 @@ class OEStrategy(LMStrategy):
             p, d = params[idx], damping[idx]
             traced: list[float] = []
             if budget > 0:
-                p, d, _ = iterate(problem, bank, p, d, output_residual_fn(problem, bank, horizon), budget, traced)
+                p, d, f[idx] = iterate(problem, bank, p, d, output_residual_fn(problem, bank, horizon), budget, traced)
+            else:
+                f[idx] = finite(fit(p))
             params[idx], damping[idx] = p, d
-            fp = fit(p)
-            f[idx] = np.where(np.isnan(fp), np.inf, fp)
             traces.append(traced)
         if trace is not None and traces:
             trace.extend(min(vals) for vals in zip(*traces))
