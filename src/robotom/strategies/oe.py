@@ -31,6 +31,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..observation import seen_frames
 from ..rollout import rollout
 from .base import Bank, Problem, finite
 from .lm import LMIsland, LMStrategy, iterate
@@ -47,7 +48,7 @@ def output_residual_fn(problem: Problem, bank: Bank, horizon: int) -> Callable[[
     """
     world, layers = problem.world, problem.layers
     obs = bank.traj[:, 1 : horizon + 1, :2]
-    seen = np.isfinite(obs[..., 0]) & np.isfinite(obs[..., 1])
+    seen = seen_frames(obs)
     target = np.where(seen[..., None], obs, 0.0)
     mask = seen[None, ..., None].astype(np.float64)
 
@@ -84,13 +85,14 @@ class OEStrategy(LMStrategy):
             idx = np.flatnonzero(stage == j)
             horizon = max(1, int(round(HORIZON_STAGES[j] * steps)))
             p, d = params[idx], damping[idx]
-            traced: list[float] = []
+            traced: list[float] | None = [] if trace is not None else None  # bank distances only when traced
             if budget > 0:
                 p, d, f[idx] = iterate(problem, bank, p, d, output_residual_fn(problem, bank, horizon), budget, traced)
             else:
                 f[idx] = finite(fit(p))
             params[idx], damping[idx] = p, d
-            traces.append(traced)
+            if traced is not None:
+                traces.append(traced)
         if trace is not None and traces:
             trace.extend(min(vals) for vals in zip(*traces))
         return [LMIsland(params[i].copy(), float(damping[i]), float(f[i]), s.phases + 1) for i, s in enumerate(islands)]
