@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from robotom import pipeline, runfolder
 from robotom.config import scale_config
@@ -68,3 +69,19 @@ def test_predictability_tells_how_long_a_network_actor_can_be_predicted_at_all(l
     assert far["share_parting"] == 1 and 0 < far["median_seconds"] < world.steps * world.dt
     assert len(far["seconds_per_light"]) == 5
     assert pipeline.predictability(world, load_actor("robotom.braitenberg:epuck_seeker", world), scene) is None
+
+
+def test_a_report_gives_the_approach_error_and_exploitation_against_the_oracle():
+    world = make_world("car")
+    outcome = pipeline.run(world, 1, scale_config("smoke", "car"))
+    held = outcome.report["heldout"]
+    near = held["approach"]
+    assert near["radius_cm"] == 5.0
+    for k in ("straight_line", "tom_single", "tom_ensemble"):
+        assert len(near[k]["per_light"]) == len(held[k]["per_light"])
+        assert near[k]["mean"] == pytest.approx(np.mean(near[k]["per_light"]))
+    e = outcome.report["errors"]
+    assert set(e) == {"straight_line", "tom_single", "tom_ensemble", "oracle", "model_free"}
+    ex = outcome.report["exploitation"]
+    assert ex["light_candidates"] == scale_config("smoke", "car").exploit.n_candidates
+    assert ex["oracle_gap"]["tom_single"] == pytest.approx(e["tom_single"]["mean"] / e["oracle"]["mean"])

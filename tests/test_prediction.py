@@ -67,3 +67,23 @@ def test_the_straight_lines_speed_is_not_lengthened_by_tracking_noise():
     gaps = poses.copy()
     gaps[:, 1::2] = np.nan  # a tracker reporting every other frame
     assert mean_step_length(gaps) == pytest.approx(0.3)
+
+
+def test_the_approach_error_counts_the_path_until_the_actor_first_nears_the_light():
+    from robotom.prediction import approach_error, approach_mask
+
+    t = np.arange(11.0)
+    actual = np.zeros((2, 11, 3))
+    actual[0, :, 0] = 10.0 * t  # reaches x = 50 (the light) at step 5, then goes on
+    actual[1, :, 1] = t  # never comes near its light
+    lights = np.array([[52.0, 0.0], [100.0, 100.0]])
+    mask = approach_mask(actual, lights)
+    assert mask[0].tolist() == [True] * 5 + [False] * 5  # steps 1..5: step 5 is 2 cm from the light
+    assert mask[1].all()
+    pred = actual.copy()
+    pred[:, 1:6, 1] += 1.0  # 1 cm off during the approach of the first
+    pred[:, 6:, 1] += 7.0  # far off once the first is at the light
+    got = approach_error(pred, actual, lights)
+    assert got[0] == pytest.approx(1.0)
+    assert got[1] == pytest.approx(prediction_error(pred, actual)[1])
+    assert prediction_error(pred, actual)[0] == pytest.approx(4.0)

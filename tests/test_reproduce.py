@@ -1,6 +1,8 @@
 """`robotom reproduce`: tables, resume, executors."""
 
 import json
+
+import numpy as np
 import os
 import signal
 import subprocess
@@ -42,8 +44,18 @@ def test_table3_has_ours_beside_the_papers(smoke):
     assert t3["epuck"]["paper"]["ratio"]["tom_single"] == pytest.approx(0.083, abs=0.001)
     md = (out / "table3.md").read_text()
     assert "car (PhysX)" in md and "epuck (EnKi)" in md and "5.93 ± 0.54" in md
+    # both ratios: of the means (the paper's), and the median of the runs' own ratios
+    per_run = [a / b for a, b in zip(t3["car"]["tom_single"]["runs"], t3["car"]["straight_line"]["runs"])]
+    assert t3["car"]["ratio_median"]["tom_single"] == pytest.approx(float(np.median(per_run)))
+    assert "median of runs" in md
+    # the oracle and the model-free baseline beside them, and the gap to the oracle
+    for env, row in t3.items():
+        assert len(row["oracle"]["runs"]) == 2 and len(row["model_free"]["runs"]) == 2
+        assert row["oracle_gap"]["tom_ensemble"] == pytest.approx(row["tom_ensemble"]["mean"] / row["oracle"]["mean"])
+    assert "| oracle | model-free |" in md
     csv = (out / "table3.csv").read_text().splitlines()
-    assert csv[0] == "world,source,strategy,mean,se,ratio_to_straight_line,runs" and len(csv) == 1 + 2 * 3 * 2
+    assert csv[0] == "world,source,strategy,mean,se,ratio_to_straight_line,median_ratio_to_straight_line,runs"
+    assert len(csv) == 1 + 2 * (3 * 2 + 2)
     avp = json.loads((out / "active_vs_passive.json").read_text())
     assert avp["car"]["curves"]["eea"]["trajectories"] == [1, 2, 3]
     assert set(avp["car"]["needed"]) == {"eea", "random"}

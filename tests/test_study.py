@@ -47,10 +47,12 @@ def test_study_command_reports_success_rates(tmp_path):
         assert row["success"] == (row["best_ratio"] <= 0.1)
         assert row["best_ratio"] == pytest.approx(row["heldout_best"] / row["path_extent"])
         assert len(row["heldout_by_trajectories"]) == 3
+        assert row["approach_best"] >= 0 and row["exploit_oracle"] <= row["exploit_straight_line"] + 1e-9
     # One population of the paper vs five islands: the ensemble of islands has several members.
     members = {r["variant"]: r["ensemble_members"] for r in data["rows"]}
     assert members["paper/position/eea"] == 5
     assert (tmp_path / "study.md").read_text().startswith("| world |")
+    assert "approach: best cm" in r.stdout and "ensemble/oracle" in r.stdout
     # Held-out error against the bank's size, per variant (EEA vs random and the like).
     curves = {c["variant"]: c for c in data["by_trajectories"]}
     assert curves["paper/position/eea"]["trajectories"] == [1, 2, 3]

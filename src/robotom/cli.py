@@ -12,6 +12,7 @@ import contextlib
 import json
 import sys
 import time
+from pathlib import Path
 from typing import Any, Iterator
 
 import click
@@ -43,6 +44,8 @@ from .cli_options import (
     FiniteFloat,
     choices_of,
     exploration_names,
+    LIGHT_ANGLES,
+    actor_options,
     observation_options,
     metric_names,
     strategy_names,
@@ -131,7 +134,7 @@ class Group(click.Group):
 
 
 #: modules every working command needs, imported before stop signals are acted on
-_COMMAND_MODULES = ("robotom.pipeline", "robotom.actors", "robotom.outdir", "robotom.progress")
+_COMMAND_MODULES = ("robotom.pipeline", "robotom.actors", "robotom.outdir", "robotom.progress", "robotom.tracks")
 
 
 class Command(click.Command):
@@ -176,13 +179,21 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
         e = report["errors"]
         sle = e["straight_line"]["mean"]
         lines.append("exploitation, mean closest approach to the trap over %d traps (cm):" % len(e["straight_line"]["per_trap"]))
-        for k in ("straight_line", "tom_single", "tom_ensemble"):
+        gap = report.get("exploitation", {}).get("oracle_gap", {})
+        for k in ("straight_line", "tom_single", "tom_ensemble", "model_free", "oracle"):
+            if k not in e:
+                continue
             m = e[k]["mean"]
-            lines.append(f"  {k:<14} {m:8.2f}   ratio to straight line {m / sle if sle else float('nan'):.2f}")
+            line = f"  {k:<14} {m:8.2f}   ratio to straight line {m / sle if sle else float('nan'):.2f}"
+            if gap.get(k) is not None:
+                line += f", to the oracle {gap[k]:.2f}"
+            lines.append(line)
     h = report["heldout"]
-    lines.append("held-out prediction, mean distance between predicted and actual paths (cm):")
+    near = h.get("approach")
+    lines.append("held-out prediction, mean distance between predicted and actual paths (cm)"
+                 + (f", whole path and approach (until {near['radius_cm']:g} cm from the light):" if near else ":"))
     for k in ("straight_line", "tom_single", "tom_ensemble"):
-        lines.append(f"  {k:<14} {h[k]['mean']:8.2f}")
+        lines.append(f"  {k:<14} {h[k]['mean']:8.2f}" + (f" {near[k]['mean']:8.2f}" if near else ""))
     lines.append(f"  (actor's path extent {h['path_extent']:.1f} cm; {seconds:.1f} s)")
     actor = report.get("actor", {})
     pred = actor.get("predictability")
@@ -199,15 +210,24 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
     click.echo("\n".join(lines), err=True)
 
 
-def _configure(scale: str, env: str, strategy: str | None = None, observation: dict[str, Any] | None = None, **observer: Any):
-    """The scale's configuration with the strategy's preset, the observer options and the
-    observation options given (the one place); the frame interval is checked against the world."""
-    from .config import configure, observing, scale_config, strategy_for
+def _configure(scale: str, env: str, strategy: str | None = None, observation: dict[str, Any] | None = None,
+               embodiment: dict[str, Any] | None = None, light_angles: int | None = None, **observer: Any):
+    """The scale's configuration with the strategy's preset, the observer options, the
+    observation and actor options given (the one place); the frame interval and the actor's
+    body are checked against the world before any work."""
+    import dataclasses
+
+    from .config import configure, embodied, observing, scale_config, strategy_for
+    from .embodiment import actor_world
 
     config = observing(scale_config(scale, env), **(observation or {}))
+    config = embodied(config, **(embodiment or {}))
     config = configure(config, strategy_for(strategy, config.observation), **observer)
+    if light_angles is not None:
+        config = dataclasses.replace(config, exploit=dataclasses.replace(config.exploit, n_candidates=light_angles))
     world = _world(env)
     config.observation.stride(world.dt, world.steps)
+    actor_world(world, config.embodiment)
     return config
 
 
@@ -220,7 +240,9 @@ def _configure(scale: str, env: str, strategy: str | None = None, observation: d
 @METRIC
 @EXPLORATION
 @observation_options
-def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, observation: dict[str, Any]) -> None:
+@actor_options
+@LIGHT_ANGLES
+def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
     """Actor learning, then EEA, then exploitation; writes OUT/report.json."""
     from . import pipeline
     from .progress import TerminalProgress
@@ -228,7 +250,7 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
     from .outdir import Output
 
     world = _world(env)
-    config = _configure(scale, env, strategy, observation, metric=metric, exploration=exploration)
+    config = _configure(scale, env, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration)
     with Output(out) as place:  # checked and locked before any work
         bar = TerminalProgress()
         t0 = time.monotonic()
@@ -258,7 +280,8 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @METRIC
 @EXPLORATION
 @observation_options
-def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, observation: dict[str, Any]) -> None:
+@actor_options
+def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, observation: dict[str, Any], embodiment: dict[str, Any]) -> None:
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
@@ -268,7 +291,7 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
 
     world = _world(env)
     config = _configure(
-        scale, env, strategy, observation, trajectories=trajectories, generations=generations, metric=metric,
+        scale, env, strategy, observation, embodiment, trajectories=trajectories, generations=generations, metric=metric,
         exploration=exploration, lm_iterations=iterations,
     )
     with Output(out) as place:  # checked and locked before any work
@@ -357,7 +380,9 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @SCALE
 @click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
 @observation_options
-def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, observation) -> None:
+@actor_options
+@LIGHT_ANGLES
+def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, observation, embodiment, light_angles) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
     from .actors import load_actor
@@ -366,7 +391,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     from .progress import TerminalProgress
 
     world = _world(env)
-    config = _configure(scale, env, None, observation, trajectories=trajectories, generations=generations, lm_iterations=iterations)
+    config = _configure(scale, env, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration])
     with Output(out, "study") if out is not None else contextlib.nullcontext() as place:  # checked and locked before any work
@@ -391,6 +416,49 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
             atomic_write_text(staged / "study.md", table + "\n")
             atomic_write_json(staged / "timings.json", timings)
             place.commit(staged)
+
+
+@main.command()
+@ENV
+@click.option("--tracks", "tracks_file", required=True, metavar="FILE.csv", help="Recorded trajectories: CSV with columns trajectory,t,x,y,light_x,light_y and optional heading, trap_x, trap_y (README: Recorded tracks).")
+@ITERATIONS
+@SCALE
+@SEED
+@click.option("--out", type=str, required=True, help="Output folder.")
+@STRATEGY
+def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None) -> None:
+    """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""
+    from . import pipeline
+    from .outdir import Output
+    from .progress import TerminalProgress
+    from .tracks import read_tracks
+
+    world = _world(env)
+    recorded = read_tracks(tracks_file, world)  # checked before any work
+    from .config import NOISY_DEFAULT_STRATEGY
+
+    # recorded tracks are never exact poses: the output-error fit unless another strategy is named
+    observation = {"positions_only": None if recorded.headings else True}
+    config = _configure(scale, env, strategy or NOISY_DEFAULT_STRATEGY, observation, lm_iterations=iterations)
+    with Output(out) as place:
+        bar = TerminalProgress()
+        t0 = time.monotonic()
+        try:
+            outcome = pipeline.fit(world, recorded, seed, config, bar, source=Path(tracks_file).name)
+        finally:
+            bar.close()
+        outcome.report["scale"] = scale
+        staged = place.stage()
+        pipeline.write_outcome(staged, outcome, world)
+        place.commit(staged)
+    f = outcome.report["fit"]
+    lines = [f"fitted {len(recorded.scene)} trajectories ({recorded.frames} frames), "
+             "mean distance between free-running prediction and recorded positions (cm):"]
+    for k in ("straight_line", "tom_single", "tom_ensemble"):
+        lines.append(f"  {k:<14} {f[k]['mean']:8.2f}")
+    lines.append(f"  ({time.monotonic() - t0:.1f} s)")
+    click.echo("\n".join(lines), err=True)
+    click.echo(f"wrote {place.path}/report.json, models/", err=True)
 
 
 @main.command()

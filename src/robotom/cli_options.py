@@ -141,6 +141,31 @@ def observation_options(f: Callable[..., Any]) -> Callable[..., Any]:
     return wrapped
 
 
+def actor_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--actuator-noise``, ``--actor-body``: how the actor differs from what the observer
+    assumes (:mod:`robotom.embodiment`); the command gets them as one ``embodiment`` dict."""
+    options = [
+        click.option("--actuator-noise", type=FiniteFloat(min=0, max=10), default=None, metavar="F",
+                     help="Gaussian noise of this standard deviation on each of the actor's outputs (range [-1, 1]) at every step, seeded. [default: 0]"),
+        click.option("--actor-body", type=str, default=None, metavar="KEY=VALUE,...",
+                     help="The actor's body differs from the observer's: world parameters, e.g. max_speed=30,max_steering=2.5 (robotom info --env ENV lists them). [default: the observer's]"),
+    ]
+
+    def wrapper(*args: Any, actuator_noise: Any, actor_body: Any, **kw: Any) -> Any:
+        return f(*args, embodiment={"actuator_noise": actuator_noise, "body": actor_body}, **kw)
+
+    import functools
+
+    wrapped = functools.update_wrapper(wrapper, f)
+    for option in reversed(options):
+        wrapped = option(wrapped)
+    return wrapped
+
+
+LIGHT_ANGLES = click.option("--light-angles", type=click.IntRange(min=1, max=100_000), default=None, metavar="N",
+                            help="Exploitation: candidate light angles (equally spaced) for ToM and the oracle; 720 makes the grid no floor. [default: 120]")
+
+
 def choices_of(source: Callable[[], Sequence[str]]):
     """Callback for a comma-separated list of names from a registry."""
 

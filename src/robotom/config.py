@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 from .actor_learning import ActorConfig
+from .embodiment import EmbodimentConfig
 from .errors import RobotomError
 from .exploitation import ExploitConfig
 from .observation import ObservationConfig
@@ -58,6 +59,8 @@ class RunConfig:
     n_heldout: int = 20  #: held-out lights for prediction errors
     #: what the observer sees of the actor (:mod:`robotom.observation`; default: every pose exactly)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
+    #: how the actor differs from what the observer assumes (:mod:`robotom.embodiment`; default: not at all)
+    embodiment: EmbodimentConfig = field(default_factory=EmbodimentConfig)
 
     def __post_init__(self) -> None:
         if self.n_heldout < 1:
@@ -98,6 +101,19 @@ def observing(config: RunConfig, **fields: Any) -> RunConfig:
     if unknown:
         raise RobotomError(f"unknown observation setting(s) {', '.join(unknown)}")
     return dataclasses.replace(config, observation=dataclasses.replace(config.observation, **given))
+
+
+def embodied(config: RunConfig, actuator_noise: float | None = None, body: Any = None) -> RunConfig:
+    """``config`` with the actor's actuator noise and body (``KEY=VALUE,...`` text or pairs) given
+    (``None``: as it was)."""
+    from .embodiment import parse_body
+
+    e = config.embodiment
+    if actuator_noise is not None:
+        e = dataclasses.replace(e, actuator_noise=actuator_noise)
+    if body is not None:
+        e = dataclasses.replace(e, body=parse_body(body) if isinstance(body, str) else tuple(body))
+    return dataclasses.replace(config, embodiment=e)
 
 
 #: the strategy used when none is named and the observer does not see exact poses

@@ -227,6 +227,11 @@ class Observer:
         state = self.explore_es.run(state, lambda u: -self.disagreement(models, u), c.explore_generations, rng)
         return state.best.copy(), float(-state.fitness.min())
 
+    def next_scene(self, st: "EEAState", models: np.ndarray, rng: np.random.Generator) -> tuple[Scene, np.ndarray, float]:
+        """The next experiment: its scene, its placement and the models' disagreement there."""
+        u, dis = self.explore(models, rng)
+        return decode(self.world, u[None]), u, dis
+
     # -- the loop -----------------------------------------------------------
     def start(self, observe: ObserveFn, rng: np.random.Generator) -> EEAState:
         """Cycle 0: a random first light (no models yet), its trajectory, fresh islands."""
@@ -252,8 +257,7 @@ class Observer:
             hook.after_estimation(self, st, models, entry)
         if st.cycle < c.trajectories - 1:
             # A lone voter cannot disagree with itself: then all models vote.
-            new_u, dis = self.explore(voters if len(voters) > 1 else models, rng)
-            new_scene = decode(self.world, new_u[None])
+            new_scene, new_u, dis = self.next_scene(st, voters if len(voters) > 1 else models, rng)
             st.traj = np.concatenate([st.traj, observe(new_scene)])
             st.scene = st.scene.concat(new_scene)
             st.u = np.concatenate([st.u, new_u[None]])
@@ -292,3 +296,44 @@ class Observer:
         while st.cycle < self.config.trajectories:
             self.cycle(st, observe, hooks)
         return self.result(st)
+
+
+class Replay(Observer):
+    """Estimation only, on trajectories recorded elsewhere (``robotom fit``).
+
+    The bank grows by one recorded trajectory per cycle, in the order
+    given, so the fit follows the same schedule and budget as EEA's
+    estimation (the strategies' horizons and restarts included); nothing is
+    chosen, and each cycle's history records the models' disagreement on the
+    trajectory that comes next. Placements are NaN: the scenes are given.
+    """
+
+    def __init__(self, world: World, config: ObserverConfig, scene: Scene, tracks: np.ndarray) -> None:
+        import dataclasses
+
+        super().__init__(world, dataclasses.replace(config, trajectories=len(scene)))
+        self.scene, self.tracks = scene, tracks
+
+    def _track(self, k: int) -> np.ndarray:
+        return self.tracks[k : k + 1]
+
+    def start(self, observe: ObserveFn, rng: np.random.Generator) -> "EEAState":
+        islands = [self.init_island(rng) for _ in range(self.config.n_islands())]
+        u = np.full((1, placement_dim(self.world)), np.nan)
+        return EEAState(0, u, self.scene.subset([0]), self._track(0), islands, [], [], [], rng)
+
+    def next_scene(self, st: "EEAState", models: np.ndarray, rng: np.random.Generator) -> tuple[Scene, np.ndarray, float]:
+        nxt = self.scene.subset([len(st.scene)])
+        dis = float(ensemble_spread(rollout(self.world, models, self.layers, nxt))[0])
+        return nxt, np.full(placement_dim(self.world), np.nan), dis
+
+    def fit(self, rng: np.random.Generator, hooks: Sequence[Hook] = ()) -> EEAResult:
+        """Fit the models to all the recorded tracks; see the class docstring."""
+        served = [1]  # the start took track 0; each cycle's observe asks for the next one
+
+        def observe(scene: Scene) -> np.ndarray:
+            k = served[0]
+            served[0] += 1
+            return self._track(k)
+
+        return self.run(observe, rng, hooks)

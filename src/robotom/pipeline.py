@@ -16,19 +16,23 @@ Both are chains of the public phase functions, which ``robotom study`` and
 
 ``report.json`` (documented in the README) holds:
 
-* ``errors``: ``straight_line``, ``tom_single``, ``tom_ensemble``, each with
-  ``mean`` and ``per_trap`` (cm), for ``run``;
+* ``errors``: ``straight_line``, ``tom_single``, ``tom_ensemble`` and the
+  baselines ``oracle`` and ``model_free`` (:mod:`robotom.exploitation`), each
+  with ``mean`` and ``per_trap`` (cm), for ``run``; ``exploitation``: the
+  number of candidate lights and each one's ``oracle_gap`` (its mean error
+  over the oracle's);
 * ``heldout``: the same three with ``mean`` and ``per_light``: mean
   distance (cm) between predicted and actual paths on lights the observer
   never used, and ``path_extent`` (cm), the mean over those lights of the
-  actor's farthest distance from its start;
+  actor's farthest distance from its start; ``approach``, the same three
+  errors over the actor's approach to the light only (until it first comes
+  within ``radius_cm`` of it, :func:`robotom.prediction.approach_error`);
 * ``env``, ``seed``, ``config``, ``world``, ``version`` and the observer's
   per-cycle ``history``.
 """
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -43,11 +47,12 @@ from .controller import Controller
 from .checkpoint import Checkpoint
 from .errors import RobotomError
 from .eea import EEAResult, HeldoutHook, Hook, Observer, ProgressHook
-from .exploitation import ExploitResult, exploit
+from .embodiment import actor_world, noisy_runner
+from .exploitation import ExploitResult, exploit, oracle_gap
 from . import runfolder
 from .observation import observe_track
-from .placement import decode, random_placements
-from .prediction import ensemble_mean, ensemble_spread, mean_step_length, prediction_error, straight_line
+from .placement import decode, random_placements, scene_generator
+from .prediction import APPROACH_RADIUS, approach_error, ensemble_mean, ensemble_spread, mean_step_length, prediction_error, straight_line
 from .rollout import rollout
 from .worlds.base import Scene, World
 from .progress import Progress
@@ -63,7 +68,7 @@ class Outcome:
 #: the generators one seed becomes, in the order they are spawned (a
 #: SeedSequence's i-th child does not depend on how many follow, so adding
 #: one at the end leaves the others' numbers as they were)
-GENERATORS = ("actor", "observer", "heldout", "observation")
+GENERATORS = ("actor", "observer", "heldout", "observation", "motors")
 
 
 def generators(seed: int | np.random.SeedSequence) -> dict[str, np.random.Generator]:
@@ -85,12 +90,14 @@ def heldout_errors(
     pred = rollout(world, result.ensemble, result.layers, scene)
     window = 1 if exact else max(1, world.steps // 10)
     sle = straight_line(scene, world.steps, mean_step_length(result.trajectories, window))
-    per = {
-        "straight_line": prediction_error(sle, actual),
-        "tom_single": prediction_error(pred[0], actual),
-        "tom_ensemble": prediction_error(ensemble_mean(pred), actual),
-    }
+    paths = {"straight_line": sle, "tom_single": pred[0], "tom_ensemble": ensemble_mean(pred)}
+    per = {k: prediction_error(p, actual) for k, p in paths.items()}
     out: dict[str, Any] = {k: {"mean": float(v.mean()), "per_light": [float(x) for x in v]} for k, v in per.items()}
+    near = {k: approach_error(p, actual, scene.lights) for k, p in paths.items()}
+    out["approach"] = {
+        "radius_cm": APPROACH_RADIUS,
+        **{k: {"mean": float(v.mean()), "per_light": [float(x) for x in v]} for k, v in near.items()},
+    }
     extent = np.linalg.norm(actual[..., :2] - actual[:, :1, :2], axis=-1).max(axis=1)
     out["path_extent"] = float(extent.mean())
     # The ensemble's disagreement as a confidence estimate: does it rank the
@@ -156,19 +163,34 @@ def spearman(a: np.ndarray, b: np.ndarray) -> float | None:
 def actor_phase(
     world: World, config: RunConfig, rng: np.random.Generator, progress: Progress | None = None
 ) -> tuple[Controller, dict[str, Any]]:
-    """Step 1: learn the actor (and its acceptance record)."""
+    """Step 1: learn the actor (and its acceptance record), in its own body (``config.embodiment``)."""
     if progress is not None:
         progress("actor", 0, 1)
-    actor, record = learn_actor(world, rng, config.actor)
+    actor, record = learn_actor(actor_world(world, config.embodiment), rng, config.actor)
     if progress is not None:
         progress("actor", 1, 1)
     return actor, record
 
 
 def heldout_phase(world: World, actor: Actor, config: RunConfig, rng: np.random.Generator) -> tuple[Scene, np.ndarray]:
-    """``config.n_heldout`` random lights and the actor's trajectories there (never shown to the observer)."""
+    """``config.n_heldout`` random lights and the actor's trajectories there (never shown to the
+    observer), in its own body and without actuator noise: what can be predicted of it."""
     scene = decode(world, random_placements(world, config.n_heldout, rng))
-    return scene, observe_actor(world, actor, scene)
+    return scene, observe_actor(actor_world(world, config.embodiment), actor, scene)
+
+
+def actor_runner(
+    world: World, actor: Actor, config: RunConfig, rng: np.random.Generator | None = None
+) -> Callable[[Scene], np.ndarray]:
+    """The actor as it lives (``config.embodiment``): its own body, its actuator noise (drawn
+    from ``rng``, per scene: :func:`robotom.embodiment.noisy_runner`). Scene -> exact poses."""
+    body = actor_world(world, config.embodiment)
+    sigma = config.embodiment.actuator_noise
+    if sigma == 0:
+        return lambda s: observe_actor(body, actor, s)
+    if rng is None:
+        raise RobotomError("actuator noise needs a generator")
+    return noisy_runner(body, actor, sigma, rng)
 
 
 def observer_phase(
@@ -181,10 +203,12 @@ def observer_phase(
     checkpoint: str | Path | None = None,
     hooks: Sequence[Hook] = (),
     tracker_rng: np.random.Generator | None = None,
+    motor_rng: np.random.Generator | None = None,
 ) -> tuple[EEAResult, dict[str, Any]]:
     """Steps 2-3: EEA against ``actor``, then its held-out errors (:func:`heldout_errors`).
 
-    The observer sees the actor through ``config.observation``
+    The actor runs as it lives (:func:`actor_runner`, actuator noise from
+    ``motor_rng``); the observer sees it through ``config.observation``
     (:func:`tracker`, noise from ``tracker_rng``); held-out errors are
     always against the actor's exact poses.
 
@@ -198,7 +222,8 @@ def observer_phase(
         chain.append(ProgressHook(progress))
     chain.extend(hooks)
     see = tracker(world, config, tracker_rng)
-    result = Observer(world, config.observer).run(lambda s: see(s, observe_actor(world, actor, s)), rng, chain)
+    act = actor_runner(world, actor, config, motor_rng)
+    result = Observer(world, config.observer).run(lambda s: see(s, act(s)), rng, chain)
     return result, heldout_errors(world, result, *heldout, exact=config.observation.exact)
 
 
@@ -221,25 +246,38 @@ def tracker(world: World, config: RunConfig, rng: np.random.Generator | None) ->
     def see(scene: Scene, poses: np.ndarray) -> np.ndarray:
         out = np.empty_like(poses)
         for i in range(len(scene)):
-            key = np.concatenate([scene.lights[i], scene.traps[i], scene.starts[i]]).astype("<f8").tobytes()
-            words = np.frombuffer(hashlib.blake2b(key, digest_size=16).digest(), dtype="<u4")
-            ss = np.random.SeedSequence(entropy=base, spawn_key=tuple(int(w) for w in words))
-            out[i] = observe_track(poses[i : i + 1], obs, world.dt, np.random.default_rng(ss))[0]
+            out[i] = observe_track(poses[i : i + 1], obs, world.dt, scene_generator(base, scene, i))[0]
         return out
 
     return see
 
 
 def exploit_phase(
-    world: World, actor: Actor, result: EEAResult, config: RunConfig, progress: Progress | None = None
+    world: World,
+    actor: Actor,
+    result: EEAResult,
+    config: RunConfig,
+    progress: Progress | None = None,
+    motor_rng: np.random.Generator | None = None,
 ) -> ExploitResult:
-    """Step 4: lure the actor into traps with the ensemble (row 0 the best model)."""
+    """Step 4: lure the actor into traps with the ensemble (row 0 the best model), beside
+    the oracle (the actor itself, in its body and without actuator noise, as the model)
+    and the model-free baseline (the bank). The actor runs as it lives (:func:`actor_runner`)."""
     if progress is not None:
         progress("exploitation", 0, 1)
-    ex = exploit(world, lambda s: observe_actor(world, actor, s), result.ensemble, result.layers, config.exploit)
+    body = actor_world(world, config.embodiment)
+    ex = exploit(
+        world, actor_runner(world, actor, config, motor_rng), result.ensemble, result.layers, config.exploit,
+        oracle=lambda s: observe_actor(body, actor, s), bank=(result.scene, result.trajectories),
+    )
     if progress is not None:
         progress("exploitation", 1, 1)
     return ex
+
+
+def exploitation_report(ex: ExploitResult, config: RunConfig) -> dict[str, Any]:
+    """How exploitation was judged: the candidate lights, and each strategy's error over the oracle's."""
+    return {"light_candidates": config.exploit.n_candidates, "oracle_gap": oracle_gap(ex.errors)}
 
 
 def _seed_value(seed: int | np.random.SeedSequence) -> Any:
@@ -277,13 +315,15 @@ def run(
     actor, actor_record = actor_phase(world, config, gens["actor"], progress)
     held = heldout_phase(world, actor, config, gens["heldout"])
     result, held_errors = observer_phase(
-        world, actor, config, gens["observer"], held, progress, checkpoint, tracker_rng=gens["observation"]
+        world, actor, config, gens["observer"], held, progress, checkpoint,
+        tracker_rng=gens["observation"], motor_rng=gens["motors"],
     )
-    ex = exploit_phase(world, actor, result, config, progress)
+    ex = exploit_phase(world, actor, result, config, progress, motor_rng=gens["motors"])
     report = base_report(world, seed, config, "run")
     report["errors"] = ex.summary()
+    report["exploitation"] = exploitation_report(ex, config)
     report["heldout"] = held_errors
-    report["actor"] = {**actor_record, "predictability": predictability(world, actor, held[0])}
+    report["actor"] = {**actor_record, "predictability": predictability(actor_world(world, config.embodiment), actor, held[0])}
     report["history"] = result.history
     return Outcome(report, result, actor, ex)
 
@@ -300,11 +340,64 @@ def observe(
     gens = generators(seed)
     held = heldout_phase(world, actor, config, gens["heldout"])
     result, held_errors = observer_phase(
-        world, actor, config, gens["observer"], held, progress, checkpoint, tracker_rng=gens["observation"]
+        world, actor, config, gens["observer"], held, progress, checkpoint,
+        tracker_rng=gens["observation"], motor_rng=gens["motors"],
     )
     report = base_report(world, seed, config, "observe")
-    report["actor"] = {"spec": getattr(actor, "name", "controller"), "predictability": predictability(world, actor, held[0])}
+    report["actor"] = {"spec": getattr(actor, "name", "controller"), "predictability": predictability(actor_world(world, config.embodiment), actor, held[0])}
     report["heldout"] = held_errors
+    report["history"] = result.history
+    return Outcome(report, result)
+
+
+def fit_errors(world: World, result: EEAResult, scene: Scene, tracks: np.ndarray) -> dict[str, Any]:
+    """How well the models reproduce recorded tracks: per trajectory, the mean distance (cm)
+    between the free-running prediction and every reported position after the start."""
+    pred = rollout(world, result.ensemble, result.layers, scene)
+    sle = straight_line(scene, world.steps, mean_step_length(tracks, max(1, world.steps // 10)))
+    seen = ~np.isnan(tracks[:, 1:, 0])
+    out: dict[str, Any] = {}
+    for name, p in (("straight_line", sle), ("tom_single", pred[0]), ("tom_ensemble", ensemble_mean(pred))):
+        d = np.linalg.norm(p[:, 1:, :2] - np.nan_to_num(tracks[:, 1:, :2]), axis=-1)
+        per = (d * seen).sum(axis=1) / seen.sum(axis=1)
+        out[name] = {"mean": float(per.mean()), "per_trajectory": [float(v) for v in per]}
+    return out
+
+
+def fit(
+    world: World,
+    recorded: Any,
+    seed: int | np.random.SeedSequence,
+    config: RunConfig,
+    progress: Progress | None = None,
+    source: str | None = None,
+) -> Outcome:
+    """Models fitted to tracks recorded elsewhere (:class:`robotom.tracks.Tracks`; ``robotom fit``).
+
+    Estimation only (:class:`robotom.eea.Replay`): the bank grows by one
+    recorded trajectory per cycle, in the file's order, with the budget
+    and schedule of EEA's estimation. ``world`` is taken with the tracks'
+    length. The report gives each model's error on the tracks themselves
+    (:func:`fit_errors`): there is no actor to hold lights out from.
+    """
+    import dataclasses
+
+    from .eea import Replay
+
+    world = dataclasses.replace(world, steps=recorded.steps)
+    gens = generators(seed)
+    hooks: list[Hook] = [ProgressHook(progress)] if progress is not None else []
+    result = Replay(world, config.observer, recorded.scene, recorded.tracks).fit(gens["observer"], hooks)
+    report = base_report(world, seed, config, "fit")
+    report["tracks"] = {
+        "file": source,
+        "trajectories": len(recorded.scene),
+        "labels": list(recorded.labels),
+        "frames": recorded.frames,
+        "steps": recorded.steps,
+        "headings": recorded.headings,
+    }
+    report["fit"] = fit_errors(world, result, recorded.scene, recorded.tracks)
     report["history"] = result.history
     return Outcome(report, result)
 

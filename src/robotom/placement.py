@@ -15,6 +15,8 @@ Worlds without trap sensors get their trap put far away.
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 
 from .worlds.base import Scene, World
@@ -43,6 +45,15 @@ def decode(world: World, u: np.ndarray) -> Scene:
 def random_placements(world: World, n: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` placements drawn uniformly from the box."""
     return rng.uniform(0.0, 1.0, size=(n, placement_dim(world)))
+
+
+def scene_generator(base: list[int], scene: Scene, i: int) -> np.random.Generator:
+    """A generator for scene ``i`` alone: seeded by ``base`` (a run's draw) and the scene's
+    light, trap and start, so the same scene gets the same numbers however it was reached
+    (a run resumed from a checkpoint sees the same noise as one that was not stopped)."""
+    key = np.concatenate([scene.lights[i], scene.traps[i], scene.starts[i]]).astype("<f8").tobytes()
+    words = np.frombuffer(hashlib.blake2b(key, digest_size=16).digest(), dtype="<u4")
+    return np.random.default_rng(np.random.SeedSequence(entropy=base, spawn_key=tuple(int(w) for w in words)))
 
 
 def ring_scene(world: World, light_angles: np.ndarray, trap_angles: np.ndarray | None = None) -> Scene:

@@ -9,7 +9,12 @@
   actor goes to the light in a straight line, at the mean speed the
   observer has seen it move, and stops there;
 * :func:`prediction_error` is the mean Euclidean distance, over steps,
-  between a predicted and the actual trajectory (cm).
+  between a predicted and the actual trajectory (cm); :func:`approach_error`
+  the same over the *approach*, the steps until the actor first comes within
+  :data:`APPROACH_RADIUS` of the light. After that, some actors circle or
+  hop across the light chaotically (``report.json``'s
+  ``actor.predictability``), and the approach is what luring an actor into a
+  trap depends on.
 """
 
 from __future__ import annotations
@@ -73,6 +78,26 @@ def straight_line(scene: Scene, steps: int, step_length: float) -> np.ndarray:
 def prediction_error(pred: np.ndarray, actual: np.ndarray) -> np.ndarray:
     """Per scene mean distance over steps, ``(..., K)``, between (x, y) paths."""
     return np.linalg.norm(pred[..., 1:, :2] - actual[..., 1:, :2], axis=-1).mean(axis=-1)
+
+
+#: cm: the approach ends when the actor first comes this close to the light
+APPROACH_RADIUS = 5.0
+
+
+def approach_mask(actual: np.ndarray, lights: np.ndarray, radius: float = APPROACH_RADIUS) -> np.ndarray:
+    """Steps 1..T of the approach ``(K, T)``: up to and including the first step within
+    ``radius`` of the light (all of them for an actor that never gets that close)."""
+    near = np.linalg.norm(actual[:, 1:, :2] - lights[:, None, :], axis=-1) <= radius  # (K, T)
+    first = np.where(near.any(axis=1), near.argmax(axis=1), near.shape[1] - 1)
+    return np.arange(near.shape[1])[None, :] <= first[:, None]
+
+
+def approach_error(pred: np.ndarray, actual: np.ndarray, lights: np.ndarray, radius: float = APPROACH_RADIUS) -> np.ndarray:
+    """Per scene mean distance ``(..., K)`` between (x, y) paths over the actor's approach
+    (:func:`approach_mask`, taken from the actual path)."""
+    mask = approach_mask(actual, lights, radius)
+    d = np.linalg.norm(pred[..., 1:, :2] - actual[..., 1:, :2], axis=-1)
+    return (d * mask).sum(axis=-1) / mask.sum(axis=-1)
 
 
 def closest_approach(traj: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -44,7 +44,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import runfolder
-from .config import configure, scale_config, strategy_for
+from .config import RunConfig, configure, scale_config, strategy_for
 from .errors import RobotomError
 from .executors import execute_local, execute_ray
 from .io import atomic_write_json, atomic_write_text, to_json
@@ -105,8 +105,12 @@ def check_finished(task: Task, where: str | Path | None = None) -> None:
     except (OSError, ValueError) as exc:
         raise RobotomError(f"{report_path} is unreadable ({exc}); delete it to redo that run") from None
     want = json.loads(to_json(_config(task).to_dict()))
+    try:  # a setting added since that run was made reads back as its default
+        have = json.loads(to_json(RunConfig.from_dict(report.get("config")).to_dict()))
+    except RobotomError:
+        have = None
     seed = {"entropy": task.root_seed, "spawn_key": list(task.seed().spawn_key)}
-    if report.get("config") != want or report.get("seed") != seed:
+    if have != want or report.get("seed") != seed:
         name = f"runs/{task.env}/{task.run_dir.name}"
         place = f"{where}/{name}" if where is not None else str(task.run_dir)
         raise RobotomError(

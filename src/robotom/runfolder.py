@@ -33,7 +33,8 @@ Format version :data:`FORMAT_VERSION` (1). A run folder holds:
   - ``exploit_trap_angles`` ``(n_traps,)`` rad, and for each strategy ``s``
     of :data:`robotom.exploitation.STRATEGIES`
     ``exploit_light_angles_{s}`` ``(n_traps,)`` rad and
-    ``exploit_errors_{s}`` ``(n_traps,)`` cm (closest approach to the trap);
+    ``exploit_errors_{s}`` ``(n_traps,)`` cm (closest approach to the trap),
+    and the same for the baselines ``oracle`` and ``model_free`` where they ran;
 
 * ``eea.ckpt.npz``, ``random.ckpt.npz`` (kind ``"checkpoint"``), only while a
   run is going: the observers' states (:func:`save_checkpoint`).
@@ -187,7 +188,7 @@ def run_data_arrays(actor: Any, eea: Any, exploitation: Any, passive: Any = None
         "bank_traps": np.asarray(eea.scene.traps),
         "exploit_trap_angles": np.asarray(ex.trap_angles),
     }
-    for s in STRATEGIES:
+    for s in ex.errors:  # the strategies, then the baselines where they ran
         arrays[f"exploit_light_angles_{s}"] = np.asarray(ex.light_angles[s])
         arrays[f"exploit_errors_{s}"] = np.asarray(ex.errors[s])
     return arrays

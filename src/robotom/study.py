@@ -8,7 +8,11 @@ records:
 * the held-out prediction error of the best model and of the ensemble (cm)
   and its ratio to the actor's path extent; a run *succeeds* when the best
   model's ratio is at most ``threshold`` (10 % by default);
-* the exploitation errors of the three strategies and the ToM/SLE ratios;
+* the same over the actor's approach to the light only (until it first
+  comes within 5 cm of it, :func:`robotom.prediction.approach_error`);
+* the exploitation errors of the three strategies and the ToM/SLE ratios,
+  beside the oracle (the actor itself as the model) and the model-free
+  baseline (:mod:`robotom.exploitation`), and ToM's gap to the oracle;
 * the rank correlation between the ensemble's disagreement and its actual
   error on the held-out lights (is the confidence estimate informative?);
 * the wall time of the observer, kept out of the result files (which are
@@ -67,7 +71,8 @@ def run_one(world: World, actor: Actor, seed: int, config: RunConfig, threshold:
     seconds = time.perf_counter() - t0
     held = outcome.report["heldout"]
     extent = held["path_extent"]
-    ex = exploit_phase(world, actor, outcome.eea, config)
+    # the actuator noise of exploitation: the first draw of the seed's own generator
+    ex = exploit_phase(world, actor, outcome.eea, config, motor_rng=generators(seed)["motors"])
     sle = float(ex.errors["straight_line"].mean())
     best_ratio = held["tom_single"]["mean"] / extent
     return {
@@ -75,12 +80,17 @@ def run_one(world: World, actor: Actor, seed: int, config: RunConfig, threshold:
         "heldout_best": held["tom_single"]["mean"],
         "heldout_ensemble": held["tom_ensemble"]["mean"],
         "heldout_straight_line": held["straight_line"]["mean"],
+        "approach_best": held["approach"]["tom_single"]["mean"],
+        "approach_ensemble": held["approach"]["tom_ensemble"]["mean"],
+        "approach_straight_line": held["approach"]["straight_line"]["mean"],
         "path_extent": extent,
         "best_ratio": best_ratio,
         "success": bool(best_ratio <= threshold),
         "exploit_straight_line": sle,
         "exploit_single": float(ex.errors["tom_single"].mean()),
         "exploit_ensemble": float(ex.errors["tom_ensemble"].mean()),
+        "exploit_oracle": float(ex.errors["oracle"].mean()),
+        "exploit_model_free": float(ex.errors["model_free"].mean()),
         "confidence_spearman": held["confidence"]["spearman"],
         "ensemble_members": held["confidence"]["members"],
         "heldout_by_trajectories": [h.get("heldout_best") for h in outcome.report["history"]],
@@ -124,6 +134,10 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         rs = [r for r in rows if r["variant"] == label]
         single = [r["exploit_single"] / r["exploit_straight_line"] for r in rs]
         ens = [r["exploit_ensemble"] / r["exploit_straight_line"] for r in rs]
+        has = [r for r in rs if "exploit_oracle" in r]  # rows of an older study have no baselines
+        oracle = [r["exploit_oracle"] / r["exploit_straight_line"] for r in has]
+        free = [r["exploit_model_free"] / r["exploit_straight_line"] for r in has]
+        gap = [r["exploit_ensemble"] / r["exploit_oracle"] for r in has if r["exploit_oracle"] > 0]
         out.append(
             {
                 "variant": label,
@@ -133,9 +147,15 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "heldout_best_worst": float(max(r["heldout_best"] for r in rs)),
                 "heldout_ensemble_median": _median([r["heldout_ensemble"] for r in rs]),
                 "heldout_straight_line_median": _median([r["heldout_straight_line"] for r in rs]),
+                "approach_best_median": _median([r.get("approach_best") for r in rs]),
+                "approach_ensemble_median": _median([r.get("approach_ensemble") for r in rs]),
+                "approach_straight_line_median": _median([r.get("approach_straight_line") for r in rs]),
                 "path_extent": _median([r["path_extent"] for r in rs]),
                 "exploit_single_ratio_median": _median(single),
                 "exploit_ensemble_ratio_median": _median(ens),
+                "exploit_oracle_ratio_median": _median(oracle),
+                "exploit_model_free_ratio_median": _median(free),
+                "ensemble_over_oracle_median": _median(gap),
                 "ensemble_not_worse": float(
                     np.mean([r["exploit_ensemble"] <= r["exploit_single"] + ENSEMBLE_RESOLUTION for r in rs])
                 ),
@@ -163,17 +183,20 @@ def markdown_table(summary: list[dict[str, Any]], env: str) -> str:
 
     head = (
         "| world | strategy/metric/exploration | runs | success | held-out best, median (worst) cm | "
-        "ensemble cm | straight line cm | ToM/SLE single | ToM/SLE ensemble | ens. <= single (+1 mm) | "
-        "confidence rho |"
+        "ensemble cm | straight line cm | approach: best cm | approach: straight line cm | "
+        "ToM/SLE single | ToM/SLE ensemble | oracle/SLE | model-free/SLE | ensemble/oracle | "
+        "ens. <= single (+1 mm) | confidence rho |"
     )
-    lines = [head, "|" + "---|" * 11]
+    lines = [head, "|" + "---|" * 16]
     for s in summary:
         lines.append(
             f"| {env} | {s['variant']} | {s['runs']} | {s['success_rate']:.0%} | "
             f"{f(s['heldout_best_median'])} ({f(s['heldout_best_worst'])}) | {f(s['heldout_ensemble_median'])} | "
-            f"{f(s['heldout_straight_line_median'])} | {f(s['exploit_single_ratio_median'])} | "
-            f"{f(s['exploit_ensemble_ratio_median'])} | {s['ensemble_not_worse']:.0%} | "
-            f"{f(s['confidence_spearman_median'])} |"
+            f"{f(s['heldout_straight_line_median'])} | {f(s.get('approach_best_median'))} | "
+            f"{f(s.get('approach_straight_line_median'))} | {f(s['exploit_single_ratio_median'])} | "
+            f"{f(s['exploit_ensemble_ratio_median'])} | {f(s.get('exploit_oracle_ratio_median'))} | "
+            f"{f(s.get('exploit_model_free_ratio_median'))} | {f(s.get('ensemble_over_oracle_median'))} | "
+            f"{s['ensemble_not_worse']:.0%} | {f(s['confidence_spearman_median'])} |"
         )
     return "\n".join(lines)
 

@@ -3,7 +3,12 @@
 Table 3 (Section 4 of the paper) is the mean and standard error over runs
 of the exploitation errors (mean closest approach of the actor to the trap
 over 100 trap angles, cm) of straight-line estimation, the single best
-model and the ensemble; the ratios are ratios of those means.
+model and the ensemble. The paper's ratios are ratios of those means; a
+ratio of means is pulled by the runs whose straight line did worst, so
+beside it robotom gives the median over runs of each run's own ratio
+(``ratio_median``). Where the runs' reports have them, the oracle (the
+actor itself as the model) and the model-free baseline are given too
+(:mod:`robotom.exploitation`), with each strategy's gap to the oracle.
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .exploitation import STRATEGIES as STRATEGY_KEYS  # the exploitation strategies' keys
+from .exploitation import BASELINES, STRATEGIES as STRATEGY_KEYS  # the exploitation strategies' keys
 
 #: Table 3 of the paper: mean exploitation error +- standard error, 5 runs.
 PAPER_TABLE3: dict[str, dict[str, Any]] = {
@@ -41,6 +46,19 @@ def table3(reports: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
             row[k] = {"mean": m, "se": None if math.isnan(se) else se, "runs": per_run}
         sle = row["straight_line"]["mean"]
         row["ratio"] = {k: row[k]["mean"] / sle for k in ("tom_single", "tom_ensemble")}
+        row["ratio_median"] = {
+            k: float(np.median([r["errors"][k]["mean"] / r["errors"]["straight_line"]["mean"] for r in runs]))
+            for k in ("tom_single", "tom_ensemble")
+        }
+        if all(b in r["errors"] for r in runs for b in BASELINES):
+            for b in BASELINES:
+                per_run = [r["errors"][b]["mean"] for r in runs]
+                m, se = _mean_se(per_run)
+                row[b] = {"mean": m, "se": None if math.isnan(se) else se, "runs": per_run}
+            row["oracle_gap"] = {
+                k: row[k]["mean"] / row["oracle"]["mean"] if row["oracle"]["mean"] > 0 else None
+                for k in (*STRATEGY_KEYS, "model_free")
+            }
         paper = PAPER_TABLE3.get(env)
         if paper is not None:
             row["paper"] = {k: {"mean": paper[k][0], "se": paper[k][1]} for k in STRATEGY_KEYS}
@@ -56,13 +74,15 @@ def _cell(c: dict[str, Any]) -> str:
 
 def table3_markdown(t: dict[str, Any]) -> str:
     lines = [
-        "| world (paper's) | runs | straight line | ToM single | ToM ensemble | single/SLE | ensemble/SLE | paper: straight line | paper: single | paper: ensemble | paper: single/SLE | paper: ensemble/SLE |",
-        "|" + "---|" * 12,
+        "| world (paper's) | runs | straight line | ToM single | ToM ensemble | single/SLE | ensemble/SLE | single/SLE, median of runs | ensemble/SLE, median of runs | paper: straight line | paper: single | paper: ensemble | paper: single/SLE | paper: ensemble/SLE |",
+        "|" + "---|" * 14,
     ]
     for env, row in t.items():
         p = row.get("paper")
         ours = " | ".join(_cell(row[k]) for k in STRATEGY_KEYS)
         ratios = f"{row['ratio']['tom_single']:.2f} | {row['ratio']['tom_ensemble']:.2f}"
+        med = row.get("ratio_median")
+        ratios += f" | {med['tom_single']:.2f} | {med['tom_ensemble']:.2f}" if med else " | - | -"
         if p:
             theirs = " | ".join(_cell(p[k]) for k in STRATEGY_KEYS)
             pr = f"{p['ratio']['tom_single']:.3g} | {p['ratio']['tom_ensemble']:.2g}"
@@ -71,22 +91,57 @@ def table3_markdown(t: dict[str, Any]) -> str:
             theirs, pr, label = "- | - | -", "- | -", env
         lines.append(f"| {label} | {len(row['straight_line']['runs'])} | {ours} | {ratios} | {theirs} | {pr} |")
     lines.append("")
-    lines.append("Mean closest approach of the actor to the trap over 100 trap angles (cm), mean ± standard error over runs.")
+    lines.append("Mean closest approach of the actor to the trap over 100 trap angles (cm), mean ± standard error over runs. "
+                 "X/SLE: the ratio of the means (the paper's); median of runs: the median of each run's own ratio.")
+    base = baselines_markdown(t)
+    if base:
+        lines += ["", base]
+    return "\n".join(lines)
+
+
+def baselines_markdown(t: dict[str, Any]) -> str:
+    """The oracle and the model-free baseline beside ToM, and each one's gap to the oracle ("" without them)."""
+    rows = [(env, row) for env, row in t.items() if "oracle" in row]
+    if not rows:
+        return ""
+    lines = [
+        "| world | runs | oracle | model-free | ToM ensemble | straight line/oracle | model-free/oracle | single/oracle | ensemble/oracle |",
+        "|" + "---|" * 9,
+    ]
+
+    def gap(x: float | None) -> str:
+        return "-" if x is None else f"{x:.2f}"
+
+    for env, row in rows:
+        g = row["oracle_gap"]
+        lines.append(
+            f"| {env} | {len(row['oracle']['runs'])} | {_cell(row['oracle'])} | {_cell(row['model_free'])} | "
+            f"{_cell(row['tom_ensemble'])} | {gap(g['straight_line'])} | {gap(g['model_free'])} | "
+            f"{gap(g['tom_single'])} | {gap(g['tom_ensemble'])} |"
+        )
+    lines.append("")
+    lines.append("Oracle: the actor itself used as the model (evaluation only, never available to the observer), "
+                 "over the same candidate lights; model-free: the bank's crossings of the trap's circle, interpolated "
+                 "over the light's angle; X/oracle: ratio of the means.")
     return "\n".join(lines)
 
 
 def table3_csv(t: dict[str, Any]) -> str:
-    rows = ["world,source,strategy,mean,se,ratio_to_straight_line,runs"]
+    """One line per world, source and strategy (the baselines where the reports have them);
+    ``median_ratio_to_straight_line`` is the median of the runs' own ratios."""
+    rows = ["world,source,strategy,mean,se,ratio_to_straight_line,median_ratio_to_straight_line,runs"]
     for env, row in t.items():
-        for k in STRATEGY_KEYS:
-            ratio = 1.0 if k == "straight_line" else row["ratio"][k]
+        for k in (*STRATEGY_KEYS, *(b for b in BASELINES if b in row)):
+            runs_sle = row["straight_line"]["runs"]
+            ratio = row[k]["mean"] / row["straight_line"]["mean"]
+            median = float(np.median([v / s for v, s in zip(row[k]["runs"], runs_sle)]))
             se = "" if row[k]["se"] is None else f"{row[k]['se']:.6g}"
             runs = ";".join(f"{v:.6g}" for v in row[k]["runs"])
-            rows.append(f"{env},robotom,{k},{row[k]['mean']:.6g},{se},{ratio:.6g},{runs}")
-            if "paper" in row:
+            rows.append(f"{env},robotom,{k},{row[k]['mean']:.6g},{se},{ratio:.6g},{median:.6g},{runs}")
+            if "paper" in row and k in STRATEGY_KEYS:
                 p = row["paper"]
                 pr = 1.0 if k == "straight_line" else p["ratio"][k]
-                rows.append(f"{env},paper,{k},{p[k]['mean']:.6g},{p[k]['se']:.6g},{pr:.6g},")
+                rows.append(f"{env},paper,{k},{p[k]['mean']:.6g},{p[k]['se']:.6g},{pr:.6g},,")
     return "\n".join(rows) + "\n"
 
 

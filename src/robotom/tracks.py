@@ -1,0 +1,212 @@
+"""Trajectories recorded elsewhere: reading and writing track files (``robotom fit``).
+
+A track file is a CSV with a header row and one row per reported frame:
+
+* ``trajectory``: a label; a trajectory's rows are consecutive;
+* ``t``: seconds since the trajectory's start, a multiple of the world's
+  step (``dt``), increasing; the first row of each trajectory is at
+  ``t = 0``, its start pose, which the observer takes as known (it put the
+  actor there). Frames may be missing (a tracker reporting a few times a
+  second): the observer compares only the frames given;
+* ``x``, ``y``: position (cm);
+* ``light_x``, ``light_y``: the light (cm), the same on every row of a
+  trajectory;
+* optional ``heading`` (rad; an empty cell: not reported). Without it, or
+  with an empty cell on the first row, a trajectory starts facing +x
+  (heading 0, robotom's convention): rotate recorded coordinates so that
+  each start faces +x, or give the start's heading;
+* optional ``trap_x``, ``trap_y`` (cm), needed by worlds with trap sensors.
+
+:func:`read_tracks` checks all of it and refuses a file with a one-line
+:class:`~robotom.errors.RobotomError` that names the row; it returns the
+scenes and the tracks as :mod:`robotom.observation` makes them (NaN where
+nothing was reported). :func:`write_tracks` writes the same format, for
+instance from a simulated actor seen through an observation model.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .errors import RobotomError
+from .io import atomic_write_text
+from .worlds.base import Scene, World
+
+REQUIRED = ("trajectory", "t", "x", "y", "light_x", "light_y")
+OPTIONAL = ("heading", "trap_x", "trap_y")
+#: the longest trajectory a file may hold, in steps of the world
+MAX_STEPS = 100_000
+
+
+@dataclass(frozen=True)
+class Tracks:
+    """What a track file holds: ``scene`` (lights, traps, starts), ``tracks`` ``(K, T + 1, 3)``
+    with NaN where nothing was reported, the trajectories' ``labels`` and ``steps`` (T)."""
+
+    scene: Scene
+    tracks: np.ndarray
+    labels: tuple[str, ...]
+    steps: int
+    headings: bool  #: whether any heading after a start was reported
+
+    @property
+    def frames(self) -> int:
+        """Reported frames in all, starts included."""
+        return int((~np.isnan(self.tracks[..., 0])).sum())
+
+
+def _number(text: str, name: str, where: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise RobotomError(f"{where}: {name} {text.strip()!r} is not a number") from None
+    if not math.isfinite(v):
+        raise RobotomError(f"{where}: {name} must be finite (got {text.strip()!r})")
+    return v
+
+
+def read_tracks(path: str | Path, world: World) -> Tracks:
+    """The trajectories of track file ``path`` for ``world``, checked (see the module docstring)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise RobotomError(f"{path}: no such file") from None
+    except UnicodeDecodeError:
+        raise RobotomError(f"{path}: not a text file (CSV expected)") from None
+    except OSError as exc:
+        raise RobotomError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    try:
+        rows = list(csv.reader(io.StringIO(text)))
+    except csv.Error as exc:
+        raise RobotomError(f"{path}: not a CSV file ({exc})") from None
+    rows = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
+    if not rows:
+        raise RobotomError(f"{path}: empty; expected a header {','.join(REQUIRED)}")
+    line, header = rows[0]
+    names = [h.strip() for h in header]
+    twice = sorted({h for h in names if names.count(h) > 1})
+    if twice:
+        raise RobotomError(f"{path}: row {line}: column {twice[0]!r} appears twice")
+    unknown = [h for h in names if h not in REQUIRED + OPTIONAL]
+    if unknown:
+        raise RobotomError(f"{path}: row {line}: unknown column {unknown[0]!r} (known: {', '.join(REQUIRED + OPTIONAL)})")
+    missing = [h for h in REQUIRED if h not in names]
+    if missing:
+        raise RobotomError(f"{path}: row {line}: missing column(s) {', '.join(missing)}")
+    has_trap = "trap_x" in names or "trap_y" in names
+    if has_trap and not ("trap_x" in names and "trap_y" in names):
+        raise RobotomError(f"{path}: row {line}: give both trap_x and trap_y, or neither")
+    if world.trap_sensors and not has_trap:
+        raise RobotomError(f"{path}: world {world.name} senses traps: the file needs trap_x and trap_y columns")
+    col = {h: i for i, h in enumerate(names)}
+    if len(rows) == 1:
+        raise RobotomError(f"{path}: no frames after the header")
+
+    labels: list[str] = []
+    frames: list[list[tuple[int, float, float, float]]] = []  # per trajectory: (step, x, y, heading)
+    fixed: list[tuple[float, ...]] = []  # per trajectory: light (and trap)
+    first_row: list[int] = []
+    done: set[str] = set()
+    for line, r in rows[1:]:
+        where = f"{path}: row {line}"
+        if len(r) != len(names):
+            raise RobotomError(f"{where}: {len(r)} cells, the header has {len(names)}")
+        label = r[col["trajectory"]].strip()
+        if not label:
+            raise RobotomError(f"{where}: empty trajectory label")
+        t = _number(r[col["t"]], "t", where)
+        x = _number(r[col["x"]], "x", where)
+        y = _number(r[col["y"]], "y", where)
+        scene_values = [_number(r[col[k]], k, where) for k in ("light_x", "light_y")]
+        if has_trap:
+            scene_values += [_number(r[col[k]], k, where) for k in ("trap_x", "trap_y")]
+        heading = math.nan
+        if "heading" in col and r[col["heading"]].strip():
+            heading = _number(r[col["heading"]], "heading", where)
+        if t < 0:
+            raise RobotomError(f"{where}: t {t:g} is negative")
+        step = round(t / world.dt)
+        if abs(step * world.dt - t) > 1e-6 * max(1.0, abs(t)):
+            raise RobotomError(f"{where}: t {t:g} is not a multiple of the world's step {world.dt:g} s")
+        if step > MAX_STEPS:
+            raise RobotomError(f"{where}: t {t:g} is past {MAX_STEPS} steps of the world")
+        for v, name in ((x, "x"), (y, "y"), *zip(scene_values, ("light_x", "light_y", "trap_x", "trap_y"))):
+            if abs(v) > 1e6:
+                raise RobotomError(f"{where}: {name} {v:g} is over 1e6 cm from the origin")
+        if not labels or label != labels[-1]:
+            if label in done:
+                raise RobotomError(f"{where}: trajectory {label!r} continues after other rows (keep its rows together)")
+            if labels:
+                done.add(labels[-1])
+            if step != 0:
+                raise RobotomError(f"{where}: trajectory {label!r} starts at t {t:g}; its first row is its start, at t 0")
+            labels.append(label)
+            frames.append([])
+            fixed.append(tuple(scene_values))
+            first_row.append(line)
+        else:
+            if step <= frames[-1][-1][0]:
+                raise RobotomError(f"{where}: t {t:g} of trajectory {label!r} does not come after the row before")
+            if tuple(scene_values) != fixed[-1]:
+                what = "light" if tuple(scene_values[:2]) != fixed[-1][:2] else "trap"
+                raise RobotomError(f"{where}: the {what} of trajectory {label!r} moved (it is fixed within a trajectory)")
+        frames[-1].append((step, x, y, heading))
+    for label, fr, line in zip(labels, frames, first_row):
+        if len(fr) < 2:
+            raise RobotomError(f"{path}: row {line}: trajectory {label!r} has only its start; it needs two frames at least")
+
+    steps = max(fr[-1][0] for fr in frames)
+    tracks = np.full((len(labels), steps + 1, 3), np.nan)
+    for k, fr in enumerate(frames):
+        for step, x, y, h in fr:
+            tracks[k, step] = (x, y, h)
+        if np.isnan(tracks[k, 0, 2]):
+            tracks[k, 0, 2] = 0.0  # robotom's convention: a start faces +x
+    lights = np.array([f[:2] for f in fixed])
+    traps = np.array([f[2:] for f in fixed]) if has_trap else None
+    scene = Scene.make(lights, traps, tracks[:, 0].copy())
+    headings = bool((~np.isnan(tracks[:, 1:, 2])).any())
+    return Tracks(scene, tracks, tuple(labels), steps, headings)
+
+
+def write_tracks(
+    path: str | Path, scene: Scene, tracks: np.ndarray, dt: float, labels: Sequence[str] | None = None,
+    trap: bool | None = None,
+) -> None:
+    """Write ``tracks`` ``(K, T + 1, 3)`` under ``scene`` as a track file (atomically).
+
+    Frames that are NaN are left out; a NaN heading is an empty cell (the
+    column is written only if some heading is known). ``trap``: write the
+    trap columns (default: when some trap is nearer than 1e8 cm).
+    """
+    tracks = np.asarray(tracks, dtype=float)
+    labels = [str(k) for k in range(len(scene))] if labels is None else list(labels)
+    with_heading = bool((~np.isnan(tracks[:, 1:, 2])).any() or np.any(tracks[:, 0, 2] != 0))
+    with_trap = bool((np.abs(scene.traps) < 1e8).any()) if trap is None else trap
+    header = ["trajectory", "t", "x", "y", "light_x", "light_y"]
+    header += ["heading"] if with_heading else []
+    header += ["trap_x", "trap_y"] if with_trap else []
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    for k in range(len(scene)):
+        for step in range(tracks.shape[1]):
+            x, y, h = tracks[k, step]
+            if np.isnan(x):
+                continue
+            row = [labels[k], f"{step * dt:.10g}", repr(float(x)), repr(float(y)),
+                   repr(float(scene.lights[k, 0])), repr(float(scene.lights[k, 1]))]
+            if with_heading:
+                row.append("" if np.isnan(h) else repr(float(h)))
+            if with_trap:
+                row += [repr(float(scene.traps[k, 0])), repr(float(scene.traps[k, 1]))]
+            w.writerow(row)
+    atomic_write_text(path, buf.getvalue())

@@ -1,0 +1,125 @@
+"""Recorded tracks: the CSV format, its errors, and fitting an actor from noisy tracks."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from robotom.actors import observe_actor
+from robotom.cli import main
+from robotom.controller import Controller
+from robotom.errors import RobotomError
+from robotom.observation import ObservationConfig, observe_track
+from robotom.placement import decode, random_placements
+from robotom.prediction import prediction_error
+from robotom.rollout import rollout
+from robotom.tracks import read_tracks, write_tracks
+from robotom.worlds import make_world
+
+HEADER = "trajectory,t,x,y,light_x,light_y"
+
+
+def _write(tmp_path, text, name="t.csv"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_tracks_round_trip_with_missing_frames_and_headings(tmp_path):
+    world = make_world("car-trap")
+    scene = decode(world, random_placements(world, 3, np.random.default_rng(0)))
+    poses = np.random.default_rng(1).normal(size=(3, world.steps + 1, 3))
+    poses[:, 0] = scene.starts
+    track = observe_track(poses, ObservationConfig(frame_interval=0.3, heading_noise=0.1), world.dt, np.random.default_rng(2))
+    write_tracks(tmp_path / "t.csv", scene, track, world.dt, labels=["a", "b", "c"])
+    got = read_tracks(tmp_path / "t.csv", world)
+    assert got.labels == ("a", "b", "c") and got.steps == world.steps and got.headings
+    np.testing.assert_array_equal(np.isnan(got.tracks), np.isnan(track))
+    np.testing.assert_allclose(np.nan_to_num(got.tracks), np.nan_to_num(track), rtol=0, atol=0)
+    np.testing.assert_array_equal(got.scene.lights, scene.lights)
+    np.testing.assert_array_equal(got.scene.traps, scene.traps)
+    assert got.frames == int((~np.isnan(track[..., 0])).sum())
+
+
+def test_a_track_without_headings_starts_facing_x_and_may_be_of_any_length(tmp_path):
+    p = _write(tmp_path, f"{HEADER}\n1,0,0,0,30,0\n1,0.1,1,0,30,0\n1,0.3,3,0.1,30,0\n2,0,0,0,0,40\n2,0.2,0,2,0,40\n")
+    got = read_tracks(p, make_world("epuck"))
+    assert got.steps == 3 and not got.headings
+    np.testing.assert_array_equal(got.scene.starts, [[0, 0, 0], [0, 0, 0]])
+    assert np.isnan(got.tracks[0, 2]).all() and np.isnan(got.tracks[1, 3]).all()  # not reported
+    assert got.tracks[1, 2, 1] == 2.0
+
+
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        ("", "empty"),
+        ("trajectory,t,x,y,light_x\n", "row 1: missing column(s) light_y"),
+        (f"{HEADER},speed\n", "row 1: unknown column 'speed'"),
+        (f"{HEADER},x\n", "row 1: column 'x' appears twice"),
+        (f"{HEADER}\n", "no frames after the header"),
+        (f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,zero,30,0\n", "row 3: y 'zero' is not a number"),
+        (f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,nan,30,0\n", "row 3: y must be finite"),
+        (f"{HEADER}\n0,0,0,0,30,0\n0,0.15,1,0,30,0\n", "row 3: t 0.15 is not a multiple of the world's step 0.1 s"),
+        (f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,0,30\n", "row 3: 5 cells, the header has 6"),
+        (f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,0,31,0\n", "row 3: the light of trajectory '0' moved"),
+        (f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,0,30,0\n0,0.1,2,0,30,0\n", "row 4: t 0.1 of trajectory '0' does not come after"),
+        (f"{HEADER}\n0,0.1,0,0,30,0\n0,0.2,1,0,30,0\n", "row 2: trajectory '0' starts at t 0.1"),
+        (f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,0,30,0\n1,0,0,0,9,9\n1,0.1,0,0,9,9\n0,0.2,1,0,30,0\n", "row 6: trajectory '0' continues after other rows"),
+        (f"{HEADER}\n0,0,0,0,30,0\n1,0,0,0,30,0\n1,0.1,0,0,30,0\n", "row 2: trajectory '0' has only its start"),
+        (f"{HEADER}\n0,-0.1,0,0,30,0\n", "row 2: t -0.1 is negative"),
+        (f"{HEADER}\n,0,0,0,30,0\n", "row 2: empty trajectory label"),
+        (f"{HEADER}\n0,0,0,0,3e7,0\n0,0.1,0,0,3e7,0\n", "row 2: light_x 3e+07 is over 1e6 cm"),
+        (f"{HEADER},trap_x\n0,0,0,0,30,0,1\n", "give both trap_x and trap_y"),
+    ],
+)
+def test_a_malformed_track_file_is_one_line_naming_the_row(tmp_path, text, fragment):
+    p = _write(tmp_path, text)
+    with pytest.raises(RobotomError) as exc:
+        read_tracks(p, make_world("epuck"))
+    msg = str(exc.value)
+    assert fragment in msg and "\n" not in msg and str(p) in msg
+
+
+def test_a_trap_world_needs_the_traps_and_a_missing_file_is_named(tmp_path):
+    p = _write(tmp_path, f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,0,30,0\n")
+    with pytest.raises(RobotomError, match="senses traps: the file needs trap_x and trap_y"):
+        read_tracks(p, make_world("car-trap"))
+    with pytest.raises(RobotomError, match="no such file"):
+        read_tracks(tmp_path / "none.csv", make_world("car"))
+    (tmp_path / "bin.csv").write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(RobotomError, match="not a text file"):
+        read_tracks(tmp_path / "bin.csv", make_world("car"))
+
+
+def test_fit_refuses_a_bad_file_before_any_work(tmp_path):
+    p = _write(tmp_path, f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,x,30,0\n")
+    r = CliRunner().invoke(main, ["fit", "--env", "epuck", "--tracks", str(p), "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2 and "row 3: y 'x' is not a number" in r.stderr and "Traceback" not in r.output
+    assert not (tmp_path / "out").exists()
+
+
+def test_fit_recovers_an_actor_from_noisy_positions_only_tracks(tmp_path, learned_actor):
+    """Tracks of a known e-puck actor, positions only with 0.5 cm noise, written to CSV and fitted:
+    the model predicts the actor on lights it never saw to a fraction of the straight line's error."""
+    world = make_world("epuck")
+    actor, _ = learned_actor("epuck")
+    rng = np.random.default_rng(11)
+    scene = decode(world, random_placements(world, 8, rng))
+    poses = observe_actor(world, actor, scene)
+    track = observe_track(poses, ObservationConfig(position_noise=0.5, positions_only=True), world.dt, rng)
+    write_tracks(tmp_path / "filmed.csv", scene, track, world.dt)
+    r = CliRunner().invoke(main, ["fit", "--env", "epuck", "--tracks", str(tmp_path / "filmed.csv"), "--out", str(tmp_path / "fit")],
+                           catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "fit" / "report.json").read_text())
+    assert report["command"] == "fit" and report["tracks"]["trajectories"] == 8 and not report["tracks"]["headings"]
+    assert report["config"]["observer"]["strategy"] == "oe"
+    # on the tracks themselves the fit is at the noise's level (mean distance of 2-D noise: 0.63 cm)
+    assert report["fit"]["tom_single"]["mean"] < 1.0 < report["fit"]["straight_line"]["mean"]
+    model = Controller.load(tmp_path / "fit" / "models" / "best.json", world)
+    held = decode(world, random_placements(world, 20, np.random.default_rng(99)))
+    truth = observe_actor(world, actor, held)
+    err = prediction_error(rollout(world, model.params[None], model.layers, held)[0], truth)
+    assert np.median(err) < 0.5
