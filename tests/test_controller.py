@@ -210,3 +210,32 @@ def test_mangled_files_give_a_controller_or_one_line(tmp_path):
             Controller.load(path, make_world("car"))
         except RobotomError as exc:
             assert str(exc).startswith(str(path)) and "\n" not in str(exc), str(exc)
+
+
+def test_a_lagged_network_round_trips_and_runs_with_its_motor_state(tmp_path):
+    from robotom.actors import observe_actor
+    from robotom.rollout import rollout
+    from robotom.worlds import Scene
+
+    world = make_world("epuck")
+    plain = make("epuck")
+    lagged = Controller("epuck", plain.layers, np.concatenate([plain.params, [0.8, 0.5]]))
+    assert lagged.lagged and not plain.lagged and "with motor lag" in lagged.name
+    lagged.save(tmp_path / "l.json")
+    data = json.loads((tmp_path / "l.json").read_text())
+    assert data["motor_lag"] == [0.8, 0.5]
+    back = Controller.load(tmp_path / "l.json", world)
+    np.testing.assert_array_equal(back.params, lagged.params)
+    # stepped one call at a time (World.observe, the path of engine worlds), from a fresh state
+    # each trajectory, it is the kernel's lagged network
+    scene = Scene.make([[30.0, 10.0], [-20.0, 25.0]])
+    fast = rollout(world, lagged.params[None], lagged.layers, scene)[0]
+    slow = world.observe(lagged, scene)
+    np.testing.assert_allclose(slow, fast, atol=1e-9)
+    assert np.abs(fast - rollout(world, plain.params[None], plain.layers, scene)[0]).max() > 1.0
+    np.testing.assert_array_equal(observe_actor(world, lagged, scene), fast)
+    for bad, msg in (([0.8], "list of two numbers"), ([0.8, 1.5], r"lie in \[0, 0.99\]"), ([0.8, "x"], "motor_lag 1")):
+        data["motor_lag"] = bad
+        (tmp_path / "b.json").write_text(json.dumps(data))
+        with pytest.raises(RobotomError, match=msg):
+            Controller.load(tmp_path / "b.json", world)

@@ -255,3 +255,38 @@ def test_kernels_give_nan_for_an_unknown_body_code():
     res = np.zeros((2, 2, 3, 3))
     kernels.onestep_kernel(params, lay, traj, scene.lights, scene.traps, 7, body_p, sensor_p, n_trap, 10.0, res)
     assert np.isnan(res).all()
+
+
+def _lagged_case(world, rng, p=6, k=5):
+    layers, params, scene = random_case(world, rng, p=p, k=k)
+    lags = rng.uniform(-0.3, 1.2, (p, 2))  # outside [0, 0.99] too: clipped
+    lags[0] = 0.0  # no lag: the plain network
+    return layers, np.concatenate([params, lags], axis=1), scene
+
+
+@pytest.mark.parametrize("name", sorted(WORLDS))
+def test_lagged_networks_run_the_same_in_the_kernel_and_the_reference(name):
+    world = make_world(name)
+    layers, params, scene = _lagged_case(world, np.random.default_rng(4))
+    fast = rollout(world, params, layers, scene)
+    slow = rollout_reference(world, params, layers, scene)
+    early = world.steps // 3
+    assert np.abs(fast - slow)[..., : early + 1, :].max() < TOL
+    # lag 0 is the plain network, bit for bit
+    n = n_params(layers)
+    np.testing.assert_array_equal(fast[0], rollout(world, params[:1, :n], layers, scene)[0])
+    # a lag changes the path (the motors start from rest and follow their commands late)
+    assert np.abs(fast[1:] - rollout(world, params[1:, :n], layers, scene)).max() > 1.0
+    # the one-step residuals carry the motor state along the observed poses
+    traj = fast[2]
+    one = onestep_residuals(world, params, layers, scene, traj)
+    np.testing.assert_allclose(one, onestep_residuals_reference(world, params, layers, scene, traj), rtol=0, atol=1e-9)
+    assert np.abs(one[2]).max() < 1e-9  # the lagged network that made the paths predicts every step
+    assert np.abs(one[3:]).max() > 1.0
+
+
+def test_a_model_that_fits_neither_class_is_refused():
+    world = make_world("car")
+    layers = layer_sizes(world.n_inputs, (4,), world.n_outputs)
+    with pytest.raises(RobotomError, match="fits neither layers"):
+        rollout(world, np.zeros((1, n_params(layers) + 1)), layers, Scene.make([[30.0, 0.0]]))

@@ -88,3 +88,47 @@ def test_summary_counts_the_ensemble_no_worse_within_a_millimetre():
     assert s["ensemble_not_worse"] == pytest.approx(0.75)
     assert s["ensemble_not_worse_strict"] == pytest.approx(0.5)
     assert s["success_rate"] == 1.0 and s["runs"] == 4
+
+
+def test_the_wilcoxon_signed_rank_test_is_exact():
+    from robotom.study import wilcoxon_signed_rank
+
+    assert wilcoxon_signed_rank([1, 2, 3, 4, 5]) == pytest.approx(2 / 32)  # all positive: 1 pattern in 32, twice
+    # W- = 1 + 3 = 4 of n = 6: 7 of 64 sign patterns give a sum of at most 4
+    assert wilcoxon_signed_rank([-1, 2, -3, 4, 5, 6]) == pytest.approx(2 * 7 / 64)
+    assert wilcoxon_signed_rank([0, 0]) is None
+    assert wilcoxon_signed_rank([1, -1, 2, -2]) == pytest.approx(1.0)
+    # ties share their mean rank; a symmetric sample is not significant, a one-sided one is
+    assert wilcoxon_signed_rank([2, 2, -2, 1]) > 0.5
+    assert wilcoxon_signed_rank(list(range(1, 13))) < 0.001
+
+
+def test_eea_and_random_are_paired_by_seed():
+    from robotom.study import paired_exploration, paired_table
+
+    rows = []
+    for seed in range(6):
+        for exploration, scale in (("eea", 1.0), ("random", 2.0)):
+            rows.append({"variant": f"oe/position/{exploration}", "strategy": "oe", "metric": "position",
+                         "exploration": exploration, "model": "network", "seed": seed,
+                         "heldout_by_trajectories": [scale * (seed + 1), scale * (seed + 1) / 2]})
+    paired = paired_exploration(rows)
+    assert len(paired) == 1 and paired[0]["random"] == "oe/position/random"
+    last = paired[0]["per_size"][-1]
+    assert last["eea_better"] == 6 and last["pairs"] == 6 and last["p_value"] == pytest.approx(2 / 64)
+    assert last["eea_median"] == pytest.approx(1.75) and last["random_median"] == pytest.approx(3.5)
+    assert "| 2 | 1.75 | 3.50 | 6 of 6 | 0.0312 |" in paired_table(paired)
+    assert paired_exploration([r for r in rows if r["exploration"] == "eea"]) == []
+
+
+def test_a_study_compares_model_classes_side_by_side(tmp_path):
+    r = CliRunner().invoke(
+        main,
+        ["study", "--env", "car", "--seeds", "1", "--scale", "smoke", "--model", "network,lag",
+         "--actor", "robotom.braitenberg:car_seeker_lag()", "--positions-only", "--out", str(tmp_path)],
+        catch_exceptions=False,
+    )
+    assert r.exit_code == 0, r.output
+    data = json.loads((tmp_path / "study.json").read_text())
+    assert [s["variant"] for s in data["summary"]] == ["oe/position/eea", "oe+lag/position/eea"]
+    assert [row["model"] for row in data["rows"]] == ["network", "lag"]

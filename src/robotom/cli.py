@@ -45,9 +45,11 @@ from .cli_options import (
     choices_of,
     exploration_names,
     LIGHT_ANGLES,
+    MODEL,
     actor_options,
     observation_options,
     metric_names,
+    model_names,
     strategy_names,
 )
 
@@ -239,10 +241,11 @@ def _configure(scale: str, env: str, strategy: str | None = None, observation: d
 @STRATEGY
 @METRIC
 @EXPLORATION
+@MODEL
 @observation_options
 @actor_options
 @LIGHT_ANGLES
-def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
+def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
     """Actor learning, then EEA, then exploitation; writes OUT/report.json."""
     from . import pipeline
     from .progress import TerminalProgress
@@ -250,7 +253,7 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
     from .outdir import Output
 
     world = _world(env)
-    config = _configure(scale, env, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration)
+    config = _configure(scale, env, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model)
     with Output(out) as place:  # checked and locked before any work
         bar = TerminalProgress()
         t0 = time.monotonic()
@@ -279,9 +282,10 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @STRATEGY
 @METRIC
 @EXPLORATION
+@MODEL
 @observation_options
 @actor_options
-def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, observation: dict[str, Any], embodiment: dict[str, Any]) -> None:
+def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, observation: dict[str, Any], embodiment: dict[str, Any]) -> None:
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
@@ -292,7 +296,7 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
     world = _world(env)
     config = _configure(
         scale, env, strategy, observation, embodiment, trajectories=trajectories, generations=generations, metric=metric,
-        exploration=exploration, lm_iterations=iterations,
+        exploration=exploration, lm_iterations=iterations, model=model,
     )
     with Output(out) as place:  # checked and locked before any work
         actor = load_actor(actor_spec, world, timeout=actor_timeout)
@@ -379,10 +383,11 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @ITERATIONS
 @SCALE
 @click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
+@click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: network, lag.")
 @observation_options
 @actor_options
 @LIGHT_ANGLES
-def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, observation, embodiment, light_angles) -> None:
+def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, observation, embodiment, light_angles) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
     from .actors import load_actor
@@ -393,7 +398,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     world = _world(env)
     config = _configure(scale, env, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations)
     obs = config.observer
-    variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration])
+    variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration], model or [obs.model])
     with Output(out, "study") if out is not None else contextlib.nullcontext() as place:  # checked and locked before any work
         actor = load_actor(actor_spec, world, timeout=actor_timeout) if actor_spec else None
         bar = TerminalProgress()
@@ -408,11 +413,14 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
         table = st.markdown_table(summary, env + (f" ({actor_spec})" if actor_spec else ""))
         table += "\n\nHeld-out error of the best model (cm), median (quartiles) over seeds, against trajectories in the bank:\n\n"
         table += st.trajectories_table(curves)
+        paired = st.paired_exploration(rows)
+        if paired:
+            table += "\n\n" + st.paired_table(paired)
         click.echo(table)  # shown even if the disk then refuses the files
         click.echo("\n".join(f"{label}: {sec:.1f} s of observer per run" for label, sec in timings.items()), err=True)
         if place is not None:
             staged = place.stage()
-            atomic_write_json(staged / "study.json", {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(), "summary": summary, "by_trajectories": curves, "rows": rows})
+            atomic_write_json(staged / "study.json", {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(), "summary": summary, "by_trajectories": curves, "paired_exploration": paired, "rows": rows})
             atomic_write_text(staged / "study.md", table + "\n")
             atomic_write_json(staged / "timings.json", timings)
             place.commit(staged)
@@ -426,7 +434,8 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
 @SEED
 @click.option("--out", type=str, required=True, help="Output folder.")
 @STRATEGY
-def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None) -> None:
+@MODEL
+def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None) -> None:
     """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""
     from . import pipeline
     from .outdir import Output
@@ -439,7 +448,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
 
     # recorded tracks are never exact poses: the output-error fit unless another strategy is named
     observation = {"positions_only": None if recorded.headings else True}
-    config = _configure(scale, env, strategy or NOISY_DEFAULT_STRATEGY, observation, lm_iterations=iterations)
+    config = _configure(scale, env, strategy or NOISY_DEFAULT_STRATEGY, observation, lm_iterations=iterations, model=model)
     with Output(out) as place:
         bar = TerminalProgress()
         t0 = time.monotonic()

@@ -26,6 +26,14 @@ A controller file is small, human-readable JSON::
      "layers": [2, 4, 2], "weights": [[[...], ...], ...], "biases": [[...], ...]}
 
 loaded without pickle and checked on load.
+
+**Lagged networks**, a model class with state (for actors whose motors lag):
+the same network, and each of its two outputs ``o`` drives the body
+through a first-order lag, ``m <- a m + (1 - a) o`` per step from ``m = 0``,
+with its own ``a`` in ``[0, 0.99]`` (values outside are clipped). The two
+lags follow the network's parameters in the flat vector (N_w + 2 numbers,
+:func:`model_size`) and a controller file gives them as ``"motor_lag":
+[a0, a1]``. A lag of 0 is the plain network.
 """
 
 from __future__ import annotations
@@ -69,6 +77,30 @@ def n_params(layers: Sequence[int]) -> int:
     return sum(a * b + b for a, b in zip(layers[:-1], layers[1:]))
 
 
+#: the largest motor lag of a lagged network (a lag of 1 would never move)
+LAG_MAX = 0.99
+
+
+def model_size(layers: Sequence[int], lag: bool) -> int:
+    """Numbers in a model's flat vector: N_w, and the two lags of a lagged network."""
+    return n_params(layers) + (int(layers[-1]) if lag else 0)
+
+
+def is_lagged(size: int, layers: Sequence[int]) -> bool:
+    """Whether a flat vector of ``size`` numbers is a lagged network of ``layers`` (else a plain one)."""
+    if size == n_params(layers):
+        return False
+    if size == model_size(layers, True) and layers[-1] == 2:
+        return True
+    raise RobotomError(f"a model of {size} numbers fits neither layers {list(layers)} ({n_params(layers)}) "
+                       f"nor their lagged network ({model_size(layers, True)})")
+
+
+def lags(params: np.ndarray, layers: Sequence[int]) -> np.ndarray:
+    """The lags ``(..., 2)`` of lagged networks, clipped to [0, LAG_MAX]."""
+    return np.clip(params[..., n_params(layers):], 0.0, LAG_MAX)
+
+
 def forward(params: np.ndarray, layers: Sequence[int], x: np.ndarray) -> np.ndarray:
     """Outputs of networks ``params`` (``(..., N_w)``) on inputs ``x`` (``(..., n_in)``).
 
@@ -98,7 +130,7 @@ class Controller:
         p = np.asarray(self.params, dtype=np.float64).reshape(-1)
         object.__setattr__(self, "params", p)
         object.__setattr__(self, "layers", tuple(int(n) for n in self.layers))
-        if p.size != n_params(self.layers):
+        if p.size != n_params(self.layers) and not (p.size == model_size(self.layers, True) and self.layers[-1] == 2):
             raise RobotomError(
                 f"controller has {p.size} parameters, layers {list(self.layers)} need "
                 f"{n_params(self.layers)}"
@@ -106,12 +138,33 @@ class Controller:
         if not np.all(np.isfinite(p)):
             raise RobotomError("controller has non-finite parameters")
 
+    @property
+    def lagged(self) -> bool:
+        """A lagged network (motor lags after the weights; see the module docstring)."""
+        return self.params.size != n_params(self.layers)
+
     def __call__(self, sensors: np.ndarray) -> np.ndarray:
-        return forward(self.params, self.layers, sensors)
+        """The network's command (a lagged network's lag is state: :meth:`fresh`)."""
+        return forward(self.params[: n_params(self.layers)], self.layers, sensors)
+
+    def fresh(self) -> Callable[[np.ndarray], np.ndarray]:
+        """What runs one trajectory: the network itself, or for a lagged network a callable
+        that carries the motor state from 0 (:meth:`robotom.worlds.base.World.observe`)."""
+        if not self.lagged:
+            return self
+        a = lags(self.params, self.layers)
+        state = np.zeros(2)
+
+        def step(sensors: np.ndarray) -> np.ndarray:
+            state[:] = a * state + (1.0 - a) * self(sensors)
+            return state.copy()
+
+        return step
 
     @property
     def name(self) -> str:
-        return f"network {'-'.join(map(str, self.layers))} for {self.world}"
+        lag = " with motor lag" if self.lagged else ""
+        return f"network {'-'.join(map(str, self.layers))}{lag} for {self.world}"
 
     # -- nested weight lists, as in the file ---------------------------------
     def unpack(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -125,7 +178,7 @@ class Controller:
 
     def to_dict(self) -> dict[str, Any]:
         weights, biases = self.unpack()
-        return {
+        out = {
             "format": FORMAT,
             "version": VERSION,
             "world": self.world,
@@ -134,6 +187,9 @@ class Controller:
             "weights": [w.tolist() for w in weights],
             "biases": [b.tolist() for b in biases],
         }
+        if self.lagged:
+            out["motor_lag"] = lags(self.params, self.layers).tolist()
+        return out
 
     def save(self, path: str | Path) -> None:
         atomic_write_text(path, json.dumps(self.to_dict(), indent=1) + "\n")
@@ -205,6 +261,15 @@ class Controller:
             if not (np.all(np.isfinite(wa)) and np.all(np.isfinite(ba))):
                 raise bad(f"layer {i}: non-finite weight or bias")
             flat += [wa.reshape(-1), ba]
+        lag = data.get("motor_lag")
+        if lag is not None:
+            if not isinstance(lag, list) or len(lag) != 2 or layers[-1] != 2:
+                raise bad("'motor_lag' must be a list of two numbers (one per output of a network with two)")
+            _check_numbers(lag, lambda c: f"motor_lag {c}", bad)
+            a = np.array(lag, dtype=np.float64)
+            if not np.all((a >= 0) & (a <= LAG_MAX)):
+                raise bad(f"'motor_lag' values must lie in [0, {LAG_MAX}]")
+            flat.append(a)
         return Controller(world=world, layers=tuple(layers), params=np.concatenate(flat))
 
     @staticmethod

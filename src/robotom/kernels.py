@@ -13,6 +13,13 @@ pose bit for bit). Scratch buffers are allocated once per call, never inside
 the step loop. ``tests/test_kernels.py`` checks the kernels against the
 NumPy reference for every registered world.
 
+A model may carry a motor lag (:mod:`robotom.controller`, "lagged
+networks"): then ``lag_off`` is the index in each parameter row where its
+two lag parameters start (``-1``: none), and each output moves
+``1 - a`` of the way from its last value to the network's command per
+step, from 0, with ``a`` the parameter clipped to ``[0, LAG_MAX]``
+(:func:`_lagged`). The lag is the models' only state.
+
 Bodies are named by integer codes, :data:`CAR_BODY` = 0 and
 :data:`EPUCK_BODY` = 1 (:data:`BODIES` maps every known code to its name;
 the worlds take their ``kernel_body`` from here). An unknown code makes the
@@ -100,6 +107,29 @@ def _forward(params, layers, buf_a, buf_b):
     return cur
 
 
+#: the largest motor lag a lagged network can have (a lag of 1 would never move)
+LAG_MAX = 0.99
+
+
+@njit(cache=True, inline="always")
+def _lag(w, lag_off, j):
+    """Lag parameter ``j`` of the parameter row ``w``, clipped to [0, LAG_MAX]."""
+    a = w[lag_off + j]
+    if a < 0.0:
+        return 0.0
+    if a > LAG_MAX:
+        return LAG_MAX
+    return a
+
+
+@njit(cache=True, inline="always")
+def _lagged(w, lag_off, o, m0, m1):
+    """The outputs after the lag: ``m <- a m + (1 - a) o`` for both outputs (``m`` from 0)."""
+    a0 = _lag(w, lag_off, 0)
+    a1 = _lag(w, lag_off, 1)
+    return a0 * m0 + (1.0 - a0) * o[0], a1 * m1 + (1.0 - a1) * o[1]
+
+
 @njit(cache=True, inline="always")
 def _body_step(body, dt, vmax, third, o0, o1):
     """One step of the body under network outputs ``(o0, o1)`` in [-1, 1].
@@ -141,12 +171,12 @@ def _unpack(layers, n_pairs, body_p, sensor_p):
 
 
 @njit(cache=True, parallel=True)
-def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out):
+def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, lag_off=-1):
     """Fill ``out[p, k, t] = (x, y, heading)`` for every controller, scene and step.
 
-    params (P, N_w) float64; layers (L,) int64; lights, traps (K, 2);
-    starts (K, 3); body a code of :data:`BODIES`; out (P, K, steps + 1, 3),
-    written in place.
+    params (P, N_w) float64 (``N_w + 2`` for lagged networks, ``lag_off`` =
+    ``N_w``); layers (L,) int64; lights, traps (K, 2); starts (K, 3); body a
+    code of :data:`BODIES`; out (P, K, steps + 1, 3), written in place.
     """
     n_p = params.shape[0]
     n_k = lights.shape[0]
@@ -167,12 +197,18 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
         out[p, k, 0, 0] = x
         out[p, k, 0, 1] = y
         out[p, k, 0, 2] = h
+        m0 = 0.0
+        m1 = 0.0
         for t in range(steps):
             ch = math.cos(h)
             sh = math.sin(h)
             _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a)
             o = _forward(w, layers, buf_a, buf_b)
-            v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
+            if lag_off >= 0:
+                m0, m1 = _lagged(w, lag_off, o, m0, m1)
+                v, turn = _body_step(body, dt, vmax, third, m0, m1)
+            else:
+                v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
             x += v * dt * ch
             y += v * dt * sh
             h += turn
@@ -216,8 +252,12 @@ def distance_kernel(model, actor, metric, out):
 
 
 @njit(cache=True, parallel=True)
-def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p, n_trap, heading_scale, out):
+def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p, n_trap, heading_scale, out, lag_off=-1):
     """One-step (teacher-forced) residuals of every controller on observed poses.
+
+    A lagged network (``lag_off`` >= 0) carries its motor state along the
+    observed poses: the state is its own lagged commands, sensed from the
+    observed poses before.
 
     For controller p, scene k and step t the model is put at the actor's
     observed pose ``poses[k, t]``, senses, acts and takes one step; ``out[p,
@@ -242,6 +282,8 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
         ly = lights[k, 1]
         tx = traps[k, 0]
         ty = traps[k, 1]
+        m0 = 0.0
+        m1 = 0.0
         for t in range(n_t):
             x = poses[k, t, 0]
             y = poses[k, t, 1]
@@ -250,7 +292,11 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
             sh = math.sin(h)
             _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a)
             o = _forward(w, layers, buf_a, buf_b)
-            v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
+            if lag_off >= 0:
+                m0, m1 = _lagged(w, lag_off, o, m0, m1)
+                v, turn = _body_step(body, dt, vmax, third, m0, m1)
+            else:
+                v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
             out[p, k, t, 0] = x + v * dt * ch - poses[k, t + 1, 0]
             out[p, k, t, 1] = y + v * dt * sh - poses[k, t + 1, 1]
             dh = h + turn - poses[k, t + 1, 2]

@@ -20,6 +20,9 @@ from .strategies import DEFAULT_STRATEGY, ROBUST_ES, CMAConfig, Strategy, get_st
 
 #: how the next light is chosen: where the models disagree most, or at random (the passive baseline)
 EXPLORATIONS = ("eea", "random")
+#: the model classes: the plain network (memoryless, the actor's own class) and the lagged network
+#: (the same with a first-order lag on each output: state, for actors whose motors lag)
+MODELS = ("network", "lag")
 
 
 @dataclass(frozen=True)
@@ -28,6 +31,7 @@ class ObserverConfig:
 
     es: ESConfig = ROBUST_ES  #: the ES strategies' Section 3.1 settings
     hidden: tuple[int, ...] = (4,)  #: the models' hidden layers
+    model: str = "network"  #: the model class, one of MODELS (robotom.controller: lagged networks)
     metric: str = "position"  #: bank distance: "delta" (Figure 3, per-step dx, dy), "position", "blend", "onestep"
     generations: int = 3000  #: ES strategies: estimation generations in all, split over the cycles
     trajectories: int = 12  #: trajectories in the bank at the end (EEA cycles)
@@ -45,13 +49,16 @@ class ObserverConfig:
     #: joins the ensemble (ratios mean little when the best fits exactly)
     ensemble_floor: float = 0.1
     lm: LMConfig = LMConfig()  #: "lm": the Levenberg-Marquardt settings
-    lm_iterations: int = 40  #: "lm": iterations per estimation phase
+    lm_iterations: int = 40  #: "lm", "oe": iterations per estimation phase
+    oe_starts: int = 8  #: "oe": random starts racing in each island, halved at each horizon stage
     cma: CMAConfig = CMAConfig()  #: "cmaes": the CMA-ES settings
 
     def __post_init__(self) -> None:
         strategy = get_strategy(self.strategy)  # an unknown name fails here
         if self.metric not in ALL_METRICS:
             raise RobotomError(f"unknown metric {self.metric!r} (known: {', '.join(ALL_METRICS)})")
+        if self.model not in MODELS:
+            raise RobotomError(f"unknown model class {self.model!r} (known: {', '.join(MODELS)})")
         if self.exploration not in EXPLORATIONS:
             raise RobotomError(f"unknown exploration {self.exploration!r} (known: {', '.join(EXPLORATIONS)})")
         if self.trajectories < 1:
@@ -65,6 +72,8 @@ class ObserverConfig:
             raise RobotomError("islands must be at least 1")
         if self.lm_iterations < 1:
             raise RobotomError("lm_iterations must be at least 1")
+        if self.oe_starts < 1:
+            raise RobotomError("oe_starts must be at least 1")
         if self.explore_generations < 0:
             raise RobotomError("explore_generations must be at least 0")
         if any(h < 1 for h in self.hidden):

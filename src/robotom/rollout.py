@@ -5,7 +5,8 @@
 the Numba kernel when the world has one and the NumPy reference otherwise
 (a user's world written only in NumPy still works, just slower).
 :func:`rollout_reference` is the plain, slow version of the same thing that
-the kernel is tested against.
+the kernel is tested against. Both run lagged networks too (a model's
+flat vector with two motor lags after its weights, :mod:`robotom.controller`).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Sequence
 import numpy as np
 
 from . import kernels
-from .controller import forward
+from .controller import forward, is_lagged, lags, n_params
 from .errors import RobotomError
 from .worlds.base import Scene, World
 
@@ -47,15 +48,21 @@ def rollout_reference(
     """NumPy rollout, vectorised over (P, K), a Python loop over steps."""
     steps = world.steps if steps is None else int(steps)
     params = np.atleast_2d(np.asarray(params, dtype=np.float64))
+    lagged = is_lagged(params.shape[1], layers)
     n_p, n_k = params.shape[0], len(scene)
     out = np.empty((n_p, n_k, steps + 1, 3))
     pose = np.broadcast_to(scene.starts, (n_p, n_k, 3)).copy()
     lights = np.broadcast_to(scene.lights, (n_p, n_k, 2))
     traps = np.broadcast_to(scene.traps, (n_p, n_k, 2))
-    w = params[:, None, :]
+    w = params[:, None, : n_params(layers)]
+    a = lags(params, layers)[:, None, :] if lagged else None
+    m = np.zeros((n_p, n_k, 2))
     out[:, :, 0] = pose
     for t in range(steps):
         y = forward(w, layers, world.sense(pose, lights, traps))
+        if a is not None:  # the motor lag: m <- a m + (1 - a) y
+            m = a * m + (1.0 - a) * y
+            y = m
         pose = world.move(pose, y)
         out[:, :, t + 1] = pose
     return out
@@ -70,6 +77,7 @@ def rollout(
         return rollout_reference(world, params, layers, scene, steps)
     steps = world.steps if steps is None else int(steps)
     params = np.ascontiguousarray(np.atleast_2d(params), dtype=np.float64)
+    lag_off = n_params(layers) if is_lagged(params.shape[1], layers) else -1
     body, body_p, sensor_p, n_trap = spec
     out = np.empty((params.shape[0], len(scene), steps + 1, 3))
     kernels.rollout_kernel(
@@ -84,6 +92,7 @@ def rollout(
         n_trap,
         steps,
         out,
+        lag_off,
     )
     return out
 
@@ -107,7 +116,13 @@ def onestep_residuals_reference(
     n_k, n_t = poses.shape[:2]
     lights = np.broadcast_to(scene.lights[:, None], (n_k, n_t, 2))
     traps = np.broadcast_to(scene.traps[:, None], (n_k, n_t, 2))
-    y = forward(params[:, None, None, :], layers, world.sense(poses, lights, traps)[None])
+    y = forward(params[:, None, None, : n_params(layers)], layers, world.sense(poses, lights, traps)[None])
+    if is_lagged(params.shape[1], layers):  # the motor state, carried along the observed poses
+        a = lags(params, layers)[:, None, :]
+        m = np.zeros((params.shape[0], n_k, 2))
+        for t in range(n_t):
+            m = a * m + (1.0 - a) * y[:, :, t]
+            y[:, :, t] = m
     d = world.move(np.broadcast_to(poses, (params.shape[0], n_k, n_t, 3)), y) - traj[None, :, 1:]
     d[..., 2] = heading_scale * (d[..., 2] - 2 * np.pi * np.floor(d[..., 2] / (2 * np.pi) + 0.5))
     return d
@@ -122,6 +137,7 @@ def onestep_residuals(
     if spec is None:
         return onestep_residuals_reference(world, params, layers, scene, traj, heading_scale)
     params = np.ascontiguousarray(np.atleast_2d(params), dtype=np.float64)
+    lag_off = n_params(layers) if is_lagged(params.shape[1], layers) else -1
     body, body_p, sensor_p, n_trap = spec
     out = np.empty((params.shape[0], len(scene), traj.shape[1] - 1, 3))
     kernels.onestep_kernel(
@@ -136,6 +152,7 @@ def onestep_residuals(
         n_trap,
         float(heading_scale),
         out,
+        lag_off,
     )
     return out
 

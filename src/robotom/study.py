@@ -50,19 +50,26 @@ class Variant:
     strategy: str
     metric: str
     exploration: str
+    model: str = "network"  #: the model class (robotom.observer_config.MODELS)
 
     @property
     def label(self) -> str:
-        return f"{self.strategy}/{self.metric}/{self.exploration}"
+        """``strategy/metric/exploration``, the strategy marked ``+lag`` for lagged networks."""
+        model = "" if self.model == "network" else f"+{self.model}"
+        return f"{self.strategy}{model}/{self.metric}/{self.exploration}"
 
 
-def variants(strategies: Sequence[str], metrics: Sequence[str], explorations: Sequence[str]) -> list[Variant]:
-    return [Variant(s, m, e) for s, m, e in itertools.product(strategies, metrics, explorations)]
+def variants(
+    strategies: Sequence[str], metrics: Sequence[str], explorations: Sequence[str], models: Sequence[str] = ("network",)
+) -> list[Variant]:
+    return [Variant(s, m, e, c) for c, s, m, e in itertools.product(models, strategies, metrics, explorations)]
 
 
 def configure(config: RunConfig, variant: Variant) -> RunConfig:
-    """``config`` with the variant's strategy preset, metric and exploration."""
-    return configure_run(config, variant.strategy, metric=variant.metric, exploration=variant.exploration)
+    """``config`` with the variant's strategy preset, metric, exploration and model class."""
+    return configure_run(
+        config, variant.strategy, metric=variant.metric, exploration=variant.exploration, model=variant.model
+    )
 
 
 def run_one(world: World, actor: Actor, seed: int, config: RunConfig, threshold: float) -> dict[str, Any]:
@@ -231,3 +238,88 @@ def trajectories_table(curves: list[dict[str, Any]]) -> str:
         cells = [f"{c['median'][k - 1]:.2f} ({c['q25'][k - 1]:.2f}-{c['q75'][k - 1]:.2f})" for k in cols]
         lines.append(f"| {c['variant']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+# -- EEA against random placement, paired by seed ----------------------------
+def wilcoxon_signed_rank(d: Sequence[float]) -> float | None:
+    """Two-sided p-value of the Wilcoxon signed-rank test that paired differences ``d``
+    are centred on 0: exact (the rank sum's distribution under the null, by counting),
+    zero differences dropped, tied magnitudes given their mean rank. None for no pairs."""
+    x = np.asarray([v for v in d if v != 0 and np.isfinite(v)], dtype=float)
+    n = x.size
+    if n == 0:
+        return None
+    order = np.argsort(np.abs(x), kind="stable")
+    mags = np.abs(x)[order]
+    ranks = np.empty(n)
+    i = 0
+    while i < n:  # mean ranks over ties, doubled so that they are integers
+        j = i
+        while j + 1 < n and mags[j + 1] == mags[i]:
+            j += 1
+        ranks[i : j + 1] = i + j + 2  # 2 x the mean of ranks i+1 .. j+1
+        i = j + 1
+    r2 = np.empty(n, dtype=np.int64)
+    r2[order] = ranks.astype(np.int64)
+    w = int(r2[x > 0].sum())  # 2 x W+
+    total = int(r2.sum())
+    counts = np.zeros(total + 1)
+    counts[0] = 1.0
+    for r in r2:  # the number of sign patterns giving each (doubled) rank sum
+        counts[r:] = counts[r:] + counts[: total + 1 - r].copy()
+    probs = counts / counts.sum()
+    low, high = probs[: w + 1].sum(), probs[w:].sum()
+    return float(min(1.0, 2.0 * min(low, high)))
+
+
+def paired_exploration(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """EEA against random placement for every pair of variants that differ only in their
+    exploration, paired by seed: per bank size, the median held-out errors, how many seeds
+    EEA does better on, and the Wilcoxon signed-rank test's two-sided p-value."""
+    out = []
+    by_label = {r["variant"]: r for r in rows}
+    for label in dict.fromkeys(r["variant"] for r in rows):
+        v = by_label[label]
+        if v["exploration"] != "eea":
+            continue
+        other = next((r["variant"] for r in rows if r["exploration"] == "random" and r["strategy"] == v["strategy"]
+                      and r["metric"] == v["metric"] and r.get("model", "network") == v.get("model", "network")), None)
+        if other is None:
+            continue
+        eea = {r["seed"]: r["heldout_by_trajectories"] for r in rows if r["variant"] == label}
+        rnd = {r["seed"]: r["heldout_by_trajectories"] for r in rows if r["variant"] == other}
+        seeds = sorted(set(eea) & set(rnd))
+        n_traj = min(len(eea[s]) for s in seeds)
+        per = []
+        for k in range(n_traj):
+            a = np.array([eea[s][k] for s in seeds], dtype=float)
+            b = np.array([rnd[s][k] for s in seeds], dtype=float)
+            per.append({
+                "trajectories": k + 1,
+                "eea_median": float(np.median(a)),
+                "random_median": float(np.median(b)),
+                "eea_better": int((a < b).sum()),
+                "pairs": len(seeds),
+                "p_value": wilcoxon_signed_rank(a - b),
+            })
+        out.append({"eea": label, "random": other, "test": "Wilcoxon signed-rank, two-sided, exact", "per_size": per})
+    return out
+
+
+def paired_table(paired: list[dict[str, Any]]) -> str:
+    """Markdown: EEA against random per bank size (median cm, seeds EEA did better on, p)."""
+    lines = []
+    for p in paired:
+        sizes = [e for e in p["per_size"] if e["trajectories"] in (1, 2, 3, 4, 6, 8, 12, 16, 24) or e is p["per_size"][-1]]
+        lines += [
+            f"EEA ({p['eea']}) against random placement, paired by seed ({p['test']}):",
+            "",
+            "| trajectories | EEA median cm | random median cm | seeds EEA better | p |",
+            "|---|---|---|---|---|",
+        ]
+        for e in sizes:
+            pv = "-" if e["p_value"] is None else f"{e['p_value']:.3g}"
+            lines.append(f"| {e['trajectories']} | {e['eea_median']:.2f} | {e['random_median']:.2f} | "
+                         f"{e['eea_better']} of {e['pairs']} | {pv} |")
+        lines.append("")
+    return "\n".join(lines).rstrip()

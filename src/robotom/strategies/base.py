@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any, Callable, ClassVar, Sequence
 
 import numpy as np
 
-from ..controller import n_params
+from ..controller import model_size
 from ..es import ESConfig
 from ..rollout import bank_distance
 from ..worlds.base import Scene, World
@@ -65,7 +65,8 @@ class Problem:
 
     @property
     def n_weights(self) -> int:
-        return n_params(self.layers)
+        """Numbers in one model: N_w, and two lags for the lagged network (``config.model``)."""
+        return model_size(self.layers, self.config.model == "lag")
 
     def distance(self, bank: Bank) -> Callable[[np.ndarray], np.ndarray]:
         """Bank distance ``(P,)`` of models ``(P, N_w)`` (:func:`robotom.rollout.bank_distance`; NaN stays NaN)."""

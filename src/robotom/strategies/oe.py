@@ -16,7 +16,11 @@ heading and no frame between reports. Free-running fits of a whole path
 have local minima where the ES strategies stall, so each fresh start (and
 each restart) fits the output error over a horizon that grows with the
 estimation phases it has done, from a tenth of the path in its first to
-all of it from its fourth on (:data:`HORIZON_STAGES`). (A warm start from ``lm``'s
+all of it from its fourth on (:data:`HORIZON_STAGES`). Each island is a race
+of ``oe_starts`` random starts, halved after every stage (successive
+halving: 8, 4, 2, then the best one), since which start reaches the
+global optimum shows only as the horizon grows; the best start of the race
+is the island's model meanwhile. (A warm start from ``lm``'s
 one-step fit of the filled track was tried and is worse: from noisy
 positions a few millimetres apart the inferred heading is noise.) Islands are
 ranked and restarted as in ``lm``. On exact poses ``lm`` is exact and
@@ -27,7 +31,8 @@ observation is not exact.
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -59,9 +64,32 @@ def output_residual_fn(problem: Problem, bank: Bank, horizon: int) -> Callable[[
     return residuals
 
 
+@dataclass(frozen=True)
+class OEIsland(LMIsland):
+    """One island of ``oe``: the starts still in its race; ``weights`` is the best of them."""
+
+    pool: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  #: (S, N_w) starts still racing
+    pool_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))  #: (S,) their dampings
+
+
+def race_size(starts: int, phases: int) -> int:
+    """Starts left in an island's race after ``phases`` phases: halved each stage, at least 1."""
+    return max(1, starts >> phases)
+
+
 class OEStrategy(LMStrategy):
     name = "oe"
-    description = "output error: Levenberg-Marquardt on free-running positions against the track"
+    description = "output error: Levenberg-Marquardt on free-running positions against the track, racing starts"
+
+    def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
+        # the first stages race several starts (about 2x one start's cost over the four stages)
+        return 2.0 * super().evaluations_per_unit(config, n_weights)
+
+    def init_island(self, problem: Problem, rng: np.random.Generator) -> OEIsland:
+        c = problem.config.lm
+        w = rng.uniform(-c.init_range, c.init_range, size=(problem.config.oe_starts, problem.n_weights))
+        return OEIsland(weights=w[0].copy(), damping=float(c.init_damping), pool=w,
+                        pool_damping=np.full(w.shape[0], float(c.init_damping)))
 
     def estimate(
         self,
@@ -72,14 +100,18 @@ class OEStrategy(LMStrategy):
         rng: np.random.Generator,
         trace: list[float] | None = None,
     ) -> list[LMIsland]:
-        """``budget`` LM iterations of every island over the horizon of its stage (no randomness inside)."""
+        """``budget`` LM iterations of every start still racing in every island, over the horizon
+        of the island's stage; then each race keeps its better half (no randomness inside)."""
         steps = bank.traj.shape[1] - 1
-        params = np.stack([s.weights for s in islands])
-        damping = np.array([s.damping for s in islands])
+        starts = problem.config.oe_starts
+        pools = [s.pool if s.pool.shape[0] else s.weights[None] for s in islands]
+        dampings = [s.pool_damping if s.pool.shape[0] else np.array([s.damping]) for s in islands]
+        owner = np.concatenate([np.full(p.shape[0], i) for i, p in enumerate(pools)])
+        params, damping = np.concatenate(pools), np.concatenate(dampings)
         # each island's horizon grows with the phases it has done (:data:`HORIZON_STAGES`)
-        stage = np.array([min(s.phases, len(HORIZON_STAGES) - 1) for s in islands])
+        stage = np.array([min(islands[i].phases, len(HORIZON_STAGES) - 1) for i in owner])
         fit = problem.distance(bank)
-        f = np.full(len(islands), np.inf)
+        f = np.full(params.shape[0], np.inf)
         traces: list[list[float]] = []  # per group: the best bank distance per trajectory, each iteration
         for j in np.unique(stage):
             idx = np.flatnonzero(stage == j)
@@ -95,4 +127,25 @@ class OEStrategy(LMStrategy):
                 traces.append(traced)
         if trace is not None and traces:
             trace.extend(min(vals) for vals in zip(*traces))
-        return [LMIsland(params[i].copy(), float(damping[i]), float(f[i]), s.phases + 1) for i, s in enumerate(islands)]
+        out = []
+        for i, s in enumerate(islands):
+            mine = np.flatnonzero(owner == i)
+            order = mine[np.argsort(f[mine], kind="stable")]
+            keep = order[: race_size(starts, s.phases + 1)] if s.pool.shape[0] > 1 else order[:1]
+            best = order[0]
+            out.append(OEIsland(params[best].copy(), float(damping[best]), float(f[best]), s.phases + 1,
+                                pool=params[keep].copy() if keep.size > 1 else np.zeros((0, 0)),
+                                pool_damping=damping[keep].copy() if keep.size > 1 else np.zeros(0)))
+        return out
+
+    def to_arrays(self, island: LMIsland) -> dict[str, np.ndarray]:
+        pool = getattr(island, "pool", np.zeros((0, 0)))
+        return {**super().to_arrays(island), "pool": pool,
+                "pool_damping": getattr(island, "pool_damping", np.zeros(0))}
+
+    def from_arrays(self, arrays: dict[str, np.ndarray]) -> OEIsland:
+        base = super().from_arrays(arrays)
+        pool = np.asarray(arrays.get("pool", np.zeros((0, 0))), dtype=np.float64)
+        return OEIsland(base.weights, base.damping, base.fitness, base.phases,
+                        pool=pool.reshape(-1, base.weights.size) if pool.size else np.zeros((0, 0)),
+                        pool_damping=np.asarray(arrays.get("pool_damping", np.zeros(0)), dtype=np.float64))
