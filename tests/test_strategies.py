@@ -1,5 +1,6 @@
 """The contract every registered observer strategy keeps, a user's own included."""
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,7 +12,8 @@ from robotom.config import configure, RunConfig
 from robotom.eea import Hook, Observer
 from robotom.errors import RobotomError
 from robotom.observer_config import ObserverConfig
-from robotom.rollout import bank_distance
+from robotom.placement import decode, random_placements
+from robotom.rollout import bank_distance, rollout
 from robotom.strategies import STRATEGIES, Bank, Strategy, get_strategy, register_strategy, strategy_names
 from robotom.worlds import make_world
 
@@ -183,3 +185,53 @@ def test_presets_and_costs(name):
     assert cost > 0
     longer = configure(RunConfig(observer=cfg), trajectories=6, generations=60).observer
     assert strategy.cost(longer, world, 22) > cost
+
+
+def test_oe_races_its_starts_and_halves_them_at_each_stage(actor):
+    from robotom.strategies.oe import HORIZON_STAGES, race_size
+
+    world = make_world(WORLD)
+    cfg = dataclasses.replace(small_config("oe"), oe_starts=8, islands=2, n_models=2)
+    obs = Observer(world, cfg)
+    rng = np.random.default_rng(3)
+    scene = decode(world, random_placements(world, 3, rng))
+    bank = Bank(scene, observe_fn(actor)(scene))
+    islands = [obs.init_island(rng) for _ in range(2)]
+    assert [s.pool.shape[0] for s in islands] == [8, 8]
+    sizes = []
+    for _ in range(len(HORIZON_STAGES)):
+        islands = obs.estimate(islands, bank, rng, budget=3)
+        sizes.append([max(1, s.pool.shape[0]) for s in islands])
+        for s in islands:  # the island's model is the best of its race
+            if s.pool.shape[0]:
+                np.testing.assert_array_equal(s.weights, s.pool[0])
+    assert sizes == [[4, 4], [2, 2], [1, 1], [1, 1]]
+    assert [race_size(8, p) for p in range(5)] == [8, 4, 2, 1, 1]
+    # the race finds a better start than one start alone, on the same bank and budget
+    single = dataclasses.replace(cfg, oe_starts=1)
+    alone = Observer(world, single)
+    one = [alone.init_island(np.random.default_rng(3)) for _ in range(2)]
+    for _ in range(3):
+        one = alone.estimate(one, bank, rng, budget=3)
+    assert min(s.fitness for s in islands[:2]) <= min(s.fitness for s in one)
+
+
+def test_a_lagged_model_recovers_the_motor_lag_of_a_lagged_actor(actor):
+    from robotom.controller import Controller, n_params
+
+    world = make_world(WORLD)
+    lagged = Controller(WORLD, actor.layers, np.concatenate([actor.params, [0.8, 0.8]]))
+    observe = lambda scene: observe_actor(world, lagged, scene)
+    base = RunConfig(observer=ObserverConfig(trajectories=6, lm_iterations=40))
+    held = decode(world, random_placements(world, 10, np.random.default_rng(5)))
+    truth = observe(held)
+    err = {}
+    for model in ("network", "lag"):
+        cfg = configure(base, "lm", model=model).observer
+        res = Observer(world, cfg).run(observe, np.random.default_rng(1))
+        pred = rollout(world, res.models[:1], res.layers, held)[0]
+        err[model] = float(np.linalg.norm(pred[..., :2] - truth[..., :2], axis=-1).mean())
+        if model == "lag":
+            assert res.models.shape[1] == n_params(actor.layers) + 2
+            np.testing.assert_allclose(np.minimum(np.abs(res.models[0, -2:]), 0.99), 0.8, atol=0.05)
+    assert err["lag"] < 0.5 < err["network"]
