@@ -259,7 +259,7 @@ def test_kernels_give_nan_for_an_unknown_body_code():
 
 def _lagged_case(world, rng, p=6, k=5):
     layers, params, scene = random_case(world, rng, p=p, k=k)
-    lags = rng.uniform(-0.9, 1.2, (p, 2))  # the lag is the magnitude, at most 0.99
+    lags = rng.uniform(-2.5, 2.5, (p, 2))  # folded into [0, 0.99]
     lags[0] = 0.0  # no lag: the plain network
     return layers, np.concatenate([params, lags], axis=1), scene
 

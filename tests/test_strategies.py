@@ -217,7 +217,7 @@ def test_oe_races_its_starts_and_halves_them_at_each_stage(actor):
 
 
 def test_a_lagged_model_recovers_the_motor_lag_of_a_lagged_actor(actor):
-    from robotom.controller import Controller, n_params
+    from robotom.controller import Controller, lags, n_params
 
     world = make_world(WORLD)
     lagged = Controller(WORLD, actor.layers, np.concatenate([actor.params, [0.8, 0.8]]))
@@ -233,5 +233,5 @@ def test_a_lagged_model_recovers_the_motor_lag_of_a_lagged_actor(actor):
         err[model] = float(np.linalg.norm(pred[..., :2] - truth[..., :2], axis=-1).mean())
         if model == "lag":
             assert res.models.shape[1] == n_params(actor.layers) + 2
-            np.testing.assert_allclose(np.minimum(np.abs(res.models[0, -2:]), 0.99), 0.8, atol=0.05)
+            np.testing.assert_allclose(lags(res.models[0], actor.layers), 0.8, atol=0.05)
     assert err["lag"] < 0.5 < err["network"]

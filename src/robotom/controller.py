@@ -30,8 +30,9 @@ loaded without pickle and checked on load.
 **Lagged networks**, a model class with state (for actors whose motors lag):
 the same network, and each of its two outputs ``o`` drives the body
 through a first-order lag, ``m <- a m + (1 - a) o`` per step from ``m = 0``,
-with its own ``a`` in ``[0, 0.99]``: the magnitude of its parameter,
-clipped to 0.99. The two lag parameters follow the network's in the flat
+with its own ``a`` in ``[0, 0.99]``: its parameter folded into that
+range (a triangle wave: the identity on it, and no flat region where a fit
+would be stuck). The two lag parameters follow the network's in the flat
 vector (N_w + 2 numbers, :func:`model_size`) and a controller file gives
 the lags as ``"motor_lag": [a0, a1]``. A lag of 0 is the plain network.
 """
@@ -97,9 +98,10 @@ def is_lagged(size: int, layers: Sequence[int]) -> bool:
 
 
 def lags(params: np.ndarray, layers: Sequence[int]) -> np.ndarray:
-    """The lags ``(..., 2)`` of lagged networks: the parameters' magnitudes, at most LAG_MAX
-    (so a fit is never stuck where a lag would be negative)."""
-    return np.minimum(np.abs(params[..., n_params(layers):]), LAG_MAX)
+    """The lags ``(..., 2)`` of lagged networks: the parameters folded into [0, LAG_MAX] (a
+    triangle wave, the identity on [0, LAG_MAX]), so that no value leaves a fit stuck."""
+    a = np.abs(params[..., n_params(layers):]) % (2.0 * LAG_MAX)
+    return np.where(a > LAG_MAX, 2.0 * LAG_MAX - a, a)
 
 
 def forward(params: np.ndarray, layers: Sequence[int], x: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ A model may carry a motor lag (:mod:`robotom.controller`, "lagged
 networks"): then ``lag_off`` is the index in each parameter row where its
 two lag parameters start (``-1``: none), and each output moves
 ``1 - a`` of the way from its last value to the network's command per
-step, from 0, with ``a`` the parameter's magnitude clipped to ``LAG_MAX``
+step, from 0, with ``a`` the parameter folded into ``[0, LAG_MAX]``
 (:func:`_lagged`). The lag is the models' only state.
 
 Bodies are named by integer codes, :data:`CAR_BODY` = 0 and
@@ -113,11 +113,11 @@ LAG_MAX = 0.99
 
 @njit(cache=True, inline="always")
 def _lag(w, lag_off, j):
-    """Lag ``j`` of the parameter row ``w``: the parameter's magnitude, at most LAG_MAX
-    (no flat region below 0, where a fit could not move it)."""
-    a = abs(w[lag_off + j])
+    """Lag ``j`` of the parameter row ``w``: the parameter folded into [0, LAG_MAX]
+    (a triangle wave, the identity on [0, LAG_MAX]: no flat region, where a fit could not move it)."""
+    a = abs(w[lag_off + j]) % (2.0 * LAG_MAX)
     if a > LAG_MAX:
-        return LAG_MAX
+        return 2.0 * LAG_MAX - a
     return a
 
 
