@@ -42,6 +42,16 @@ def test_tracks_round_trip_with_missing_frames_and_headings(tmp_path):
     assert got.frames == int((~np.isnan(track[..., 0])).sum())
 
 
+def test_frames_off_the_step_are_interpolated_where_they_are_dense(tmp_path):
+    # a camera at 30 frames a second, moving at 10 cm/s along x, then a gap of 0.5 s, then one frame on a step
+    rows = [f"0,{i / 30:.6f},{10 * i / 30:.6f},0,30,0" for i in range(0, 10)]  # t = 0 .. 0.3
+    rows += ["0,0.8,8,0,30,0"]
+    got = read_tracks(_write(tmp_path, HEADER + "\n" + "\n".join(rows) + "\n"), make_world("epuck"))
+    assert got.steps == 8
+    np.testing.assert_allclose(got.tracks[0, :4, 0], [0.0, 1.0, 2.0, 3.0], atol=1e-4)
+    assert np.isnan(got.tracks[0, 4:8, 0]).all() and got.tracks[0, 8, 0] == 8.0
+
+
 def test_a_track_without_headings_starts_facing_x_and_may_be_of_any_length(tmp_path):
     p = _write(tmp_path, f"{HEADER}\n1,0,0,0,30,0\n1,0.1,1,0,30,0\n1,0.3,3,0.1,30,0\n2,0,0,0,0,40\n2,0.2,0,2,0,40\n")
     got = read_tracks(p, make_world("epuck"))
@@ -61,7 +71,7 @@ def test_a_track_without_headings_starts_facing_x_and_may_be_of_any_length(tmp_p
         (f"{HEADER}\n", "no frames after the header"),
         (f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,zero,30,0\n", "row 3: y 'zero' is not a number"),
         (f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,nan,30,0\n", "row 3: y must be finite"),
-        (f"{HEADER}\n0,0,0,0,30,0\n0,0.15,1,0,30,0\n", "row 3: t 0.15 is not a multiple of the world's step 0.1 s"),
+        (f"{HEADER}\n0,0,0,0,30,0\n0,0.25,1,0,30,0\n", "row 2: trajectory '0' has no frame at a step of the world"),
         (f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,0,30\n", "row 3: 5 cells, the header has 6"),
         (f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,0,31,0\n", "row 3: the light of trajectory '0' moved"),
         (f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,0,30,0\n0,0.1,2,0,30,0\n", "row 4: t 0.1 of trajectory '0' does not come after"),

@@ -3,11 +3,14 @@
 A track file is a CSV with a header row and one row per reported frame:
 
 * ``trajectory``: a label; a trajectory's rows are consecutive;
-* ``t``: seconds since the trajectory's start, a multiple of the world's
-  step (``dt``), increasing; the first row of each trajectory is at
-  ``t = 0``, its start pose, which the observer takes as known (it put the
-  actor there). Frames may be missing (a tracker reporting a few times a
-  second): the observer compares only the frames given;
+* ``t``: seconds since the trajectory's start, increasing; the first row
+  of each trajectory is at ``t = 0``, its start pose, which the observer
+  takes as known (it put the actor there). The observer models the actor at
+  the world's step (``dt``, 0.1 s): a frame at a multiple of it is used as
+  it is; between two frames less than a step apart (a camera at 25 or 30
+  frames a second) the position at each step in between is interpolated
+  linearly; a step with neither is not reported (a tracker reporting a few
+  times a second), and the observer compares only the frames it has;
 * ``x``, ``y``: position (cm);
 * ``light_x``, ``light_y``: the light (cm), the same on every row of a
   trajectory;
@@ -72,6 +75,29 @@ def _number(text: str, name: str, where: str) -> float:
     return v
 
 
+def on_grid(frames: np.ndarray, dt: float) -> np.ndarray:
+    """Frames ``(n, 4)`` of (t, x, y, heading), t increasing from 0, as poses ``(T + 1, 3)`` at
+    the steps ``k dt``: a frame at a step as it is; a step between two frames less than a step
+    apart interpolated linearly (the heading by the shorter way round, NaN unless both have
+    one); any other step NaN (not reported)."""
+    t = frames[:, 0]
+    tol = 1e-6 * max(1.0, float(t[-1]))
+    n = int(math.floor(t[-1] / dt + 1e-6))
+    out = np.full((n + 1, 3), np.nan)
+    for k in range(n + 1):
+        tk = k * dt
+        i = int(np.searchsorted(t, tk - tol))  # the first frame at or after the step
+        if i < t.size and abs(t[i] - tk) <= tol:
+            out[k] = frames[i, 1:]
+        elif 0 < i < t.size and t[i] - t[i - 1] <= dt + tol:
+            f = (tk - t[i - 1]) / (t[i] - t[i - 1])
+            a, b = frames[i - 1, 1:], frames[i, 1:]
+            out[k, :2] = a[:2] + f * (b[:2] - a[:2])
+            if np.isfinite(a[2]) and np.isfinite(b[2]):
+                out[k, 2] = a[2] + f * math.remainder(b[2] - a[2], 2 * math.pi)
+    return out
+
+
 def read_tracks(path: str | Path, world: World) -> Tracks:
     """The trajectories of track file ``path`` for ``world``, checked (see the module docstring)."""
     path = Path(path)
@@ -111,7 +137,7 @@ def read_tracks(path: str | Path, world: World) -> Tracks:
         raise RobotomError(f"{path}: no frames after the header")
 
     labels: list[str] = []
-    frames: list[list[tuple[int, float, float, float]]] = []  # per trajectory: (step, x, y, heading)
+    frames: list[list[tuple[float, float, float, float]]] = []  # per trajectory: (t, x, y, heading)
     fixed: list[tuple[float, ...]] = []  # per trajectory: light (and trap)
     first_row: list[int] = []
     done: set[str] = set()
@@ -133,10 +159,7 @@ def read_tracks(path: str | Path, world: World) -> Tracks:
             heading = _number(r[col["heading"]], "heading", where)
         if t < 0:
             raise RobotomError(f"{where}: t {t:g} is negative")
-        step = round(t / world.dt)
-        if abs(step * world.dt - t) > 1e-6 * max(1.0, abs(t)):
-            raise RobotomError(f"{where}: t {t:g} is not a multiple of the world's step {world.dt:g} s")
-        if step > MAX_STEPS:
+        if t / world.dt > MAX_STEPS:
             raise RobotomError(f"{where}: t {t:g} is past {MAX_STEPS} steps of the world")
         for v, name in ((x, "x"), (y, "y"), *zip(scene_values, ("light_x", "light_y", "trap_x", "trap_y"))):
             if abs(v) > 1e6:
@@ -146,28 +169,33 @@ def read_tracks(path: str | Path, world: World) -> Tracks:
                 raise RobotomError(f"{where}: trajectory {label!r} continues after other rows (keep its rows together)")
             if labels:
                 done.add(labels[-1])
-            if step != 0:
+            if t != 0:
                 raise RobotomError(f"{where}: trajectory {label!r} starts at t {t:g}; its first row is its start, at t 0")
             labels.append(label)
             frames.append([])
             fixed.append(tuple(scene_values))
             first_row.append(line)
         else:
-            if step <= frames[-1][-1][0]:
+            if t <= frames[-1][-1][0]:
                 raise RobotomError(f"{where}: t {t:g} of trajectory {label!r} does not come after the row before")
             if tuple(scene_values) != fixed[-1]:
                 what = "light" if tuple(scene_values[:2]) != fixed[-1][:2] else "trap"
                 raise RobotomError(f"{where}: the {what} of trajectory {label!r} moved (it is fixed within a trajectory)")
-        frames[-1].append((step, x, y, heading))
+        frames[-1].append((t, x, y, heading))
+    gridded = []
     for label, fr, line in zip(labels, frames, first_row):
         if len(fr) < 2:
             raise RobotomError(f"{path}: row {line}: trajectory {label!r} has only its start; it needs two frames at least")
+        g = on_grid(np.array(fr), world.dt)
+        if g.shape[0] < 2 or np.isnan(g[1:, 0]).all():
+            raise RobotomError(f"{path}: row {line}: trajectory {label!r} has no frame at a step of the world "
+                               f"({world.dt:g} s) after its start, nor two frames less than a step apart")
+        gridded.append(g)
 
-    steps = max(fr[-1][0] for fr in frames)
+    steps = max(g.shape[0] for g in gridded) - 1
     tracks = np.full((len(labels), steps + 1, 3), np.nan)
-    for k, fr in enumerate(frames):
-        for step, x, y, h in fr:
-            tracks[k, step] = (x, y, h)
+    for k, g in enumerate(gridded):
+        tracks[k, : g.shape[0]] = g
         if np.isnan(tracks[k, 0, 2]):
             tracks[k, 0, 2] = 0.0  # robotom's convention: a start faces +x
     lights = np.array([f[:2] for f in fixed])
