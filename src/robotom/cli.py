@@ -233,6 +233,27 @@ def _configure(scale: str, env: str, strategy: str | None = None, observation: d
     return config
 
 
+def _run_into(place: Any, world: Any, scale: str, work: Any, **report: Any) -> tuple[Any, float]:
+    """``work(progress)`` under a progress bar, its report given ``scale`` and ``report``'s keys,
+    then written into ``place`` (staged, swapped in whole); returns the outcome and the seconds."""
+    from . import pipeline
+    from .progress import TerminalProgress
+
+    bar = TerminalProgress()
+    t0 = time.monotonic()
+    try:
+        outcome = work(bar)
+    finally:
+        bar.close()
+    outcome.report["scale"] = scale
+    for key, value in report.items():
+        outcome.report[key] = {**outcome.report.get(key, {}), **value}
+    staged = place.stage()
+    pipeline.write_outcome(staged, outcome, world)
+    place.commit(staged)
+    return outcome, time.monotonic() - t0
+
+
 @main.command()
 @ENV
 @SEED
@@ -248,24 +269,14 @@ def _configure(scale: str, env: str, strategy: str | None = None, observation: d
 def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
     """Actor learning, then EEA, then exploitation; writes OUT/report.json."""
     from . import pipeline
-    from .progress import TerminalProgress
 
     from .outdir import Output
 
     world = _world(env)
     config = _configure(scale, env, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model)
     with Output(out) as place:  # checked and locked before any work
-        bar = TerminalProgress()
-        t0 = time.monotonic()
-        try:
-            outcome = pipeline.run(world, seed, config, bar)
-        finally:
-            bar.close()
-        outcome.report["scale"] = scale
-        staged = place.stage()
-        pipeline.write_outcome(staged, outcome, world)
-        place.commit(staged)
-    _summary(outcome.report, time.monotonic() - t0)
+        outcome, seconds = _run_into(place, world, scale, lambda bar: pipeline.run(world, seed, config, bar))
+    _summary(outcome.report, seconds)
     click.echo(f"wrote {place.path}/report.json, actor.json, models/", err=True)
 
 
@@ -289,7 +300,6 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
-    from .progress import TerminalProgress
 
     from .outdir import Output
 
@@ -300,18 +310,9 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
     )
     with Output(out) as place:  # checked and locked before any work
         actor = load_actor(actor_spec, world, timeout=actor_timeout)
-        bar = TerminalProgress()
-        t0 = time.monotonic()
-        try:
-            outcome = pipeline.observe(world, actor, seed, config, bar)
-        finally:
-            bar.close()
-        outcome.report["scale"] = scale
-        outcome.report["actor"]["spec"] = actor_spec
-        staged = place.stage()
-        pipeline.write_outcome(staged, outcome, world)
-        place.commit(staged)
-    _summary(outcome.report, time.monotonic() - t0)
+        outcome, seconds = _run_into(place, world, scale, lambda bar: pipeline.observe(world, actor, seed, config, bar),
+                                     actor={"spec": actor_spec})
+    _summary(outcome.report, seconds)
     click.echo(f"wrote {place.path}/report.json, models/", err=True)
 
 
@@ -439,7 +440,6 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
     """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""
     from . import pipeline
     from .outdir import Output
-    from .progress import TerminalProgress
     from .tracks import read_tracks
 
     world = _world(env)
@@ -449,23 +449,16 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
     # recorded tracks are never exact poses: the output-error fit unless another strategy is named
     observation = {"positions_only": None if recorded.headings else True}
     config = _configure(scale, env, strategy or NOISY_DEFAULT_STRATEGY, observation, lm_iterations=iterations, model=model)
-    with Output(out) as place:
-        bar = TerminalProgress()
-        t0 = time.monotonic()
-        try:
-            outcome = pipeline.fit(world, recorded, seed, config, bar, source=Path(tracks_file).name)
-        finally:
-            bar.close()
-        outcome.report["scale"] = scale
-        staged = place.stage()
-        pipeline.write_outcome(staged, outcome, world)
-        place.commit(staged)
+    with Output(out) as place:  # checked and locked before any work
+        outcome, seconds = _run_into(
+            place, world, scale, lambda bar: pipeline.fit(world, recorded, seed, config, bar, source=Path(tracks_file).name)
+        )
     f = outcome.report["fit"]
     lines = [f"fitted {len(recorded.scene)} trajectories ({recorded.frames} frames), "
              "mean distance between free-running prediction and recorded positions (cm):"]
     for k in ("straight_line", "tom_single", "tom_ensemble"):
         lines.append(f"  {k:<14} {f[k]['mean']:8.2f}")
-    lines.append(f"  ({time.monotonic() - t0:.1f} s)")
+    lines.append(f"  ({seconds:.1f} s)")
     click.echo("\n".join(lines), err=True)
     click.echo(f"wrote {place.path}/report.json, models/", err=True)
 
