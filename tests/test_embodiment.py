@@ -118,3 +118,11 @@ def test_the_command_line_takes_the_actor_options_and_refuses_a_bad_body(tmp_pat
     assert not (tmp_path / "b").exists()
     r = CliRunner().invoke(main, ["study", "--env", "car", "--seeds", "1", "--actuator-noise", "-1"])
     assert r.exit_code == 2 and "Traceback" not in r.output
+
+
+def test_info_lists_what_an_actor_body_may_change():
+    r = CliRunner().invoke(main, ["info", "--env", "epuck", "--json"])
+    assert r.exit_code == 0
+    body = json.loads(r.stdout)["body_parameters"]
+    assert "axle" in body and "max_wheel_speed" in body and "sensors.angle" in body
+    assert "dt" not in body and "steps" not in body
