@@ -107,14 +107,18 @@ def test_a_smaller_reproduce_keeps_exactly_its_runs_and_a_world_named_twice_is_r
 def test_finished_runs_of_another_configuration_are_refused_not_mixed_in(smoke):
     out, _ = smoke
     before = (out / "table3.json").read_bytes()
+    from robotom.embodiment import EmbodimentConfig
     from robotom.observation import ObservationConfig
 
     for kw in ({"strategy": "paper"}, {"metric": "delta"}, {"seed": 1},
-               {"observation": ObservationConfig(position_noise=0.5)}):
-        with pytest.raises(RobotomError, match="another scale, strategy, metric, observation or seed"):
+               {"observation": ObservationConfig(position_noise=0.5)},
+               {"embodiment": EmbodimentConfig(actuator_noise=0.05)}):
+        with pytest.raises(RobotomError, match="another scale, strategy, metric, observation, actor or seed"):
             rp.reproduce(out, ["car"], runs=1, scale="smoke", figures=False, **kw)
     assert (out / "table3.json").read_bytes() == before  # nothing rewritten
     assert not any(p.name.endswith("robotom-partial") for p in out.parent.iterdir())  # no work begun
+    with pytest.raises(RobotomError, match="car has no body parameter 'axle'"):  # a body the world lacks: before any work
+        rp.reproduce(out, ["car"], runs=1, scale="smoke", figures=False, embodiment=EmbodimentConfig(body=(("axle", 4.0),)))
 
 
 def test_a_run_killed_part_way_resumes_to_the_same_result(tmp_path):
@@ -162,6 +166,8 @@ def test_ray_executor_matches_the_local_one(smoke, tmp_path, ray_instance):
         (["--runs", "0"], "--runs"),
         (["--address", "1.2.3.4:6379"], "--address needs --executor ray"),
         (["--executor", "dask"], "--executor"),
+        (["--envs", "car,epuck", "--actor-body", "axle=4"], "car has no body parameter 'axle'"),
+        (["--actuator-noise", "nan"], "--actuator-noise"),
     ],
 )
 def test_reproduce_bad_options(args, fragment, tmp_path):

@@ -476,7 +476,8 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
 @METRIC
 @click.option("--verbose", is_flag=True, help="Print a line per finished run.")
 @observation_options
-def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy, metric, verbose, observation) -> None:
+@actor_options
+def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy, metric, verbose, observation, embodiment) -> None:
     """Table 3, Figures 7-12 and EEA vs random, over several runs per world."""
     import os
 
@@ -488,7 +489,10 @@ def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy
         raise click.BadParameter("no world given", param_hint="--envs")
     from .observation import ObservationConfig
 
+    from .config import RunConfig, embodied
+
     seen = ObservationConfig(**{k: v for k, v in observation.items() if v is not None})  # checked before any work
+    actor = embodied(RunConfig(), **embodiment).embodiment
     for e in env_list:
         w = _world(e)
         seen.stride(w.dt, w.steps)
@@ -504,7 +508,7 @@ def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy
             click.echo(f"\n{done}/{total} runs done ({time.monotonic() - t0:.0f} s)", err=True)
 
     try:
-        result = rp.reproduce(out, env_list, runs, scale, seed, workers, executor, address, strategy, metric, progress, observation=seen)
+        result = rp.reproduce(out, env_list, runs, scale, seed, workers, executor, address, strategy, metric, progress, observation=seen, embodiment=actor)
     finally:
         bar.close()
     click.echo(rp.table3_markdown(result["table3"]))

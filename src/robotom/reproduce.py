@@ -48,6 +48,7 @@ from .config import RunConfig, configure, scale_config, strategy_for
 from .errors import RobotomError
 from .executors import execute_local, execute_ray
 from .io import atomic_write_json, atomic_write_text, to_json
+from .embodiment import EmbodimentConfig
 from .observation import ObservationConfig
 from .progress import Progress
 from .tables import (  # noqa: F401  (re-exported: the tables are part of what reproduce makes)
@@ -71,6 +72,7 @@ class Task:
     strategy: str | None = None
     metric: str | None = None
     observation: ObservationConfig = ObservationConfig()
+    embodiment: EmbodimentConfig = EmbodimentConfig()
 
     @property
     def run_dir(self) -> Path:
@@ -87,7 +89,7 @@ class Task:
 
 def _config(task: Task):
     config = configure(scale_config(task.scale, task.env), strategy_for(task.strategy, task.observation), metric=task.metric)
-    return dataclasses.replace(config, observation=task.observation)
+    return dataclasses.replace(config, observation=task.observation, embodiment=task.embodiment)
 
 
 def check_finished(task: Task, where: str | Path | None = None) -> None:
@@ -114,7 +116,7 @@ def check_finished(task: Task, where: str | Path | None = None) -> None:
         name = f"runs/{task.env}/{task.run_dir.name}"
         place = f"{where}/{name}" if where is not None else str(task.run_dir)
         raise RobotomError(
-            f"{place} was made with another scale, strategy, metric, observation or seed; "
+            f"{place} was made with another scale, strategy, metric, observation, actor or seed; "
             f"use another --out, or delete {where if where is not None else 'it'} to redo"
             + (f" (and {Path(task.out)})" if where is not None else "")
         )
@@ -221,17 +223,22 @@ def reproduce(
     progress: Progress | None = None,
     figures: bool = True,
     observation: ObservationConfig | None = None,
+    embodiment: EmbodimentConfig | None = None,
 ) -> dict[str, Any]:
     """Every run, then Table 3, the active-vs-passive table and the figures.
 
     ``observation`` is what the observer sees of the actor in every run
-    (:mod:`robotom.observation`; default: every pose exactly, as the paper).
+    (:mod:`robotom.observation`; default: every pose exactly, as the paper);
+    ``embodiment`` how the actor differs from what the observer assumes
+    (:mod:`robotom.embodiment`; default: not at all).
     """
     observation = observation if observation is not None else ObservationConfig()
+    embodiment = embodiment if embodiment is not None else EmbodimentConfig()
+    from .embodiment import actor_world
     from .worlds import make_world
 
     for env in envs:
-        make_world(env)  # unknown names fail before any work
+        actor_world(make_world(env), embodiment)  # unknown names and bodies fail before any work
     if runs < 1:
         raise RobotomError("--runs must be at least 1")
     from .outdir import Output
@@ -242,7 +249,8 @@ def reproduce(
         raise RobotomError(f"--envs names a world twice ({', '.join(envs)}): each world's runs are counted once")
     with Output(out, "reproduce") as place:
         def tasks_in(folder: Path) -> list[Task]:
-            return [Task(str(folder), env, r, seed, scale, strategy, metric, observation) for env in envs for r in range(runs)]
+            return [Task(str(folder), env, r, seed, scale, strategy, metric, observation, embodiment)
+                    for env in envs for r in range(runs)]
 
         _config(tasks_in(place.path)[0])  # a bad strategy or metric fails before any work
         for folder in (place.path, place.partial_path):  # and so do runs of another configuration
