@@ -1,5 +1,6 @@
 """Shared fixtures: learned actors are learned once per session."""
 
+import os
 import sys
 from pathlib import Path
 
@@ -8,6 +9,9 @@ import pytest
 
 # The helper actors in tests/helper_actors.py are importable as MODULE:NAME.
 sys.path.insert(0, str(Path(__file__).parent))
+
+# A local Ray instance without tokens, set before anything imports Ray (Ray 2.61 reads it then).
+os.environ.setdefault("RAY_AUTH_MODE", "disabled")
 
 
 @pytest.fixture(scope="session")

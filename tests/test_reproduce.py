@@ -145,8 +145,8 @@ def test_a_run_killed_part_way_resumes_to_the_same_result(tmp_path):
 
 @pytest.fixture(scope="module")
 def ray_instance():
+    os.environ.setdefault("RAY_AUTH_MODE", "disabled")  # before Ray is imported (see tests/conftest.py)
     ray = pytest.importorskip("ray")
-    os.environ.setdefault("RAY_AUTH_MODE", "disabled")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=100 * 1024 * 1024)
     yield ray
     ray.shutdown()

@@ -137,6 +137,11 @@ def execute_ray(
     progress: Progress | None = None, cost: Callable[[T], float] | None = None,
 ) -> list[R]:
     """``[fn(t) for t in tasks]`` as Ray tasks, on a new local instance or the cluster at ``address``."""
+    if not address:
+        import os
+
+        # before Ray is imported (Ray 2.61 reads it then): a local instance writes no token under the home folder
+        os.environ.setdefault("RAY_AUTH_MODE", "disabled")
     try:
         import ray
     except ImportError:
@@ -152,9 +157,6 @@ def execute_ray(
             _check_reachable(address)
             ray.init(address=address, log_to_driver=False)
         else:
-            import os
-
-            os.environ.setdefault("RAY_AUTH_MODE", "disabled")  # no token written under the home folder
             ray.init(
                 num_cpus=workers,
                 include_dashboard=False,
