@@ -1,6 +1,7 @@
 """Shared fixtures: learned actors are learned once per session."""
 
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -12,6 +13,12 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 # A local Ray instance without tokens, set before anything imports Ray (Ray 2.61 reads it then).
 os.environ.setdefault("RAY_AUTH_MODE", "disabled")
+
+# A suite started in the background by a non-interactive shell (`make test &`) ignores SIGINT, and
+# so would every robotom process the tests start (robotom respects an ignored SIGINT): the tests that
+# send Ctrl-C need it handled, as in a terminal.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
