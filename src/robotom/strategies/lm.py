@@ -48,6 +48,12 @@ def onestep_residual_fn(problem: Problem, bank: Bank) -> Callable[[np.ndarray], 
     return residuals
 
 
+def random_starts(problem: Problem, rng: np.random.Generator, n: int) -> np.ndarray:
+    """``n`` random starts ``(n, N_w)``, weights from U[-init_range, init_range]."""
+    c = problem.config.lm
+    return rng.uniform(-c.init_range, c.init_range, size=(n, problem.n_weights))
+
+
 def iterate(
     problem: Problem,
     bank: Bank,
@@ -91,9 +97,7 @@ class LMStrategy(Strategy):
         return float(n_weights + 1 + len(config.lm.trial_factors))
 
     def init_island(self, problem: Problem, rng: np.random.Generator) -> LMIsland:
-        c = problem.config.lm
-        w = rng.uniform(-c.init_range, c.init_range, size=(1, problem.n_weights))
-        return LMIsland(weights=w[0], damping=float(c.init_damping))
+        return LMIsland(weights=random_starts(problem, rng, 1)[0], damping=float(problem.config.lm.init_damping))
 
     def estimate(
         self,

@@ -39,7 +39,7 @@ import numpy as np
 from ..observation import seen_frames
 from ..rollout import rollout
 from .base import Bank, Problem, finite
-from .lm import LMIsland, LMStrategy, iterate
+from .lm import LMIsland, LMStrategy, iterate, random_starts
 
 #: horizons (fractions of the path) of a fresh island's output-error stages
 HORIZON_STAGES = (0.1, 0.25, 0.5, 1.0)
@@ -86,10 +86,9 @@ class OEStrategy(LMStrategy):
         return 2.0 * super().evaluations_per_unit(config, n_weights)
 
     def init_island(self, problem: Problem, rng: np.random.Generator) -> OEIsland:
-        c = problem.config.lm
-        w = rng.uniform(-c.init_range, c.init_range, size=(problem.config.oe_starts, problem.n_weights))
-        return OEIsland(weights=w[0].copy(), damping=float(c.init_damping), pool=w,
-                        pool_damping=np.full(w.shape[0], float(c.init_damping)))
+        w = random_starts(problem, rng, problem.config.oe_starts)
+        damping = float(problem.config.lm.init_damping)
+        return OEIsland(weights=w[0].copy(), damping=damping, pool=w, pool_damping=np.full(w.shape[0], damping))
 
     def estimate(
         self,
@@ -138,10 +137,8 @@ class OEStrategy(LMStrategy):
                                 pool_damping=damping[keep].copy() if keep.size > 1 else np.zeros(0)))
         return out
 
-    def to_arrays(self, island: LMIsland) -> dict[str, np.ndarray]:
-        pool = getattr(island, "pool", np.zeros((0, 0)))
-        return {**super().to_arrays(island), "pool": pool,
-                "pool_damping": getattr(island, "pool_damping", np.zeros(0))}
+    def to_arrays(self, island: OEIsland) -> dict[str, np.ndarray]:
+        return {**super().to_arrays(island), "pool": island.pool, "pool_damping": island.pool_damping}
 
     def from_arrays(self, arrays: dict[str, np.ndarray]) -> OEIsland:
         base = super().from_arrays(arrays)
