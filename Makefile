@@ -1,6 +1,6 @@
 # Two commands set a fresh machine up (see README.md):
 #   make demo   - create .venv if missing, install robotom (core only), run a quick end-to-end reproduction
-#   make test   - create .venv if missing, install robotom with its test extra (pytest, Hypothesis, Ray, pycma), run every test
+#   make test   - create .venv if missing, install robotom with its test extra (pytest, Hypothesis, Ray, pycma, JAX), run every test
 # `make test-fast` runs the tests not marked slow (about a minute).
 PYTHON ?= python3
 VENV ?= .venv
@@ -19,7 +19,7 @@ $(VENV)/.installed-core: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e .
 	touch $@
 
-# The test extra on top: pytest, Hypothesis, Ray, pycma.
+# The test extra on top: pytest, Hypothesis, Ray, pycma, JAX (for robotom bench's comparison).
 $(VENV)/.installed-test: $(VENV)/.installed-core
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $@

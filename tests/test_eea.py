@@ -84,9 +84,10 @@ def test_lm_strategy_identifies_a_learned_trap_sensing_actor(learned_actor):
     actual = observe(held)
     extent = np.linalg.norm(actual[..., :2], axis=-1).max(axis=1).mean()
     res = Observer(world, ObserverConfig(trajectories=8, lm_iterations=30)).run(observe, np.random.default_rng(2))
-    err = prediction_error(rollout(world, res.models[:1], res.layers, held)[0], actual).mean()
-    assert err < 0.02 * extent
-    assert res.members.size >= 2  # genuinely different models, each fitting the bank
+    errs = [prediction_error(rollout(world, m[None], res.layers, held)[0], actual).mean() for m in res.models]
+    assert errs[0] < 0.02 * extent
+    # more than one island (independent random starts) identifies the actor
+    assert sum(e < 0.02 * extent for e in errs) >= 2
 
 def test_cmaes_strategy_without_pycma_says_how_to_install_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "cma", None)  # import cma now raises ImportError

@@ -538,5 +538,41 @@ def info(env: str, as_json: bool) -> None:
     click.echo("\n".join(flat("", d)))
 
 
+def _kernel_worlds() -> tuple[str, ...]:
+    from .worlds import WORLDS, make_world
+
+    return tuple(n for n in WORLDS if make_world(n).kernel_spec() is not None)
+
+
+@main.command()
+@click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON.")
+@click.option("--env", "envs", default=None, callback=choices_of(lambda: _kernel_worlds()), help="Comma-separated worlds (those with kernels). [default: car, car-trap, epuck]")
+@click.option("--lights", default="1,4,12,20", show_default=True, metavar="K[,K..]", help="Comma-separated numbers of lights.")
+@click.option("--candidates", type=click.IntRange(min=1, max=100000), default=40, show_default=True, help="Candidates timed side by side.")
+@click.option("--min-seconds", type=FiniteFloat(min=0), default=0.2, show_default=True, help="Repeat each timing at least this long (the best counts).")
+@click.option("--no-jax", is_flag=True, help="Leave out JAX even when it is installed.")
+def bench(as_json: bool, envs: list[str] | None, lights: str, candidates: int, min_seconds: float, no_jax: bool) -> None:
+    """Time the observer's inner loops against the NumPy reference and JAX, in candidate-steps per second."""
+    from . import bench as b
+    from .jaxmodel import jax_available
+
+    try:
+        ks = tuple(int(k) for k in lights.split(","))
+    except ValueError:
+        ks = ()
+    if not ks or any(k < 1 or k > 10000 for k in ks):
+        _fail(f"--lights wants comma-separated whole numbers from 1 to 10000, not {lights!r}")
+    config = b.BenchConfig(envs=tuple(envs) if envs else b.BenchConfig.envs, candidates=candidates, lights=ks,
+                           min_seconds=min_seconds, jax=not no_jax)
+    if not as_json and config.jax and not jax_available():
+        click.echo("JAX is not installed (pip install 'robotom[jax]'): its column stays empty", err=True)
+    rows = b.bench(config, progress=lambda msg: click.echo(f"timing {msg}", err=True) if not as_json else None)
+    if as_json:
+        click.echo(json.dumps(rows, indent=1))
+    else:
+        click.echo(b.format_table(rows))
+        click.echo("\nmillions of candidate-steps per second, best of repeated timings on every side", err=True)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

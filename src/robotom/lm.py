@@ -5,9 +5,11 @@ by minimising the sum of squared one-step residuals
 (:func:`robotom.rollout.onestep_residuals`): the prediction-error method of
 system identification, where the ES strategies evolve free-running models.
 Several independent starts ("islands") are optimised side by side, and
-every residual evaluation of an iteration (the Jacobians of all islands by
-forward differences, then the trial steps of all of them) goes through one
-batched call, so the hot loop stays in the kernel.
+every residual evaluation of an iteration (the Jacobians of all islands,
+then the trial steps of all of them) goes through one batched call, so the
+hot loop stays in the kernel. The Jacobian is exact, from the kernels'
+forward-mode twins (:mod:`robotom.tangents`), where the world has kernels;
+otherwise (or with ``jacobian="differences"``) it is forward differences.
 
 One iteration, for every island with parameters ``p``, residuals ``r`` and
 Jacobian ``J`` (Marquardt's scaling of the damping)::
@@ -30,6 +32,11 @@ import numpy as np
 
 #: maps parameters (P, N) to residual vectors (P, R); NaN residuals allowed
 ResidualFn = Callable[[np.ndarray], np.ndarray]
+#: maps parameters (P, N) to the residuals (P, R) and their Jacobian (P, R, N)
+JacobianFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+#: how the Jacobian is taken: in forward mode inside the kernels (:mod:`robotom.tangents`), or by
+#: forward differences (N + 1 residual evaluations; always, for a world without kernels)
+JACOBIANS = ("forward", "differences")
 
 
 @dataclass(frozen=True)
@@ -42,6 +49,7 @@ class LMConfig:
     max_damping: float = 1e12
     fd_step: float = 1e-7  #: forward-difference step, relative to 1 + |p|
     ridge: float = 1e-9  #: eps above: keeps J'J invertible where a weight does nothing
+    jacobian: str = "forward"  #: one of JACOBIANS
 
     def __post_init__(self) -> None:
         ok = (
@@ -53,6 +61,10 @@ class LMConfig:
             from .errors import RobotomError
 
             raise RobotomError("lm: damping, trial factors, reject factor and step must be positive (reject factor above 1)")
+        if self.jacobian not in JACOBIANS:
+            from .errors import RobotomError
+
+            raise RobotomError(f"lm: unknown jacobian {self.jacobian!r} (known: {', '.join(JACOBIANS)})")
 
 
 def cost(residuals: np.ndarray) -> np.ndarray:
@@ -68,11 +80,14 @@ def lm_iterate(
     iterations: int,
     config: LMConfig = LMConfig(),
     callback: Callable[[np.ndarray, np.ndarray], None] | None = None,
+    jacobian_fn: JacobianFn | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``iterations`` LM iterations on every row of ``params`` ``(I, N)``.
 
     Returns the new parameters, dampings and costs. ``callback(params,
-    cost)`` runs after every iteration.
+    cost)`` runs after every iteration. With ``jacobian_fn`` (residuals and
+    their exact Jacobian, :mod:`robotom.tangents`) the Jacobian is that;
+    otherwise forward differences of ``residual_fn``.
     """
     params = np.array(params, dtype=np.float64)
     damping = np.array(damping, dtype=np.float64)
@@ -81,16 +96,24 @@ def lm_iterate(
     eye = np.eye(n)
     current = cost(residual_fn(params))
     for _ in range(iterations):
-        h = config.fd_step * (1.0 + np.abs(params))  # (I, N)
-        probes = np.concatenate([params[:, None, :], params[:, None, :] + h[:, :, None] * eye], axis=1)
-        res = residual_fn(probes.reshape(n_i * (n + 1), n)).reshape(n_i, n + 1, -1)
-        r0 = res[:, 0]
-        jac = (res[:, 1:] - r0[:, None]) / h[:, :, None]  # (I, N, R)
-        ok = np.all(np.isfinite(jac), axis=(1, 2)) & np.all(np.isfinite(r0), axis=1)
-        jac = np.where(ok[:, None, None], jac, 0.0)
-        r0 = np.where(ok[:, None], r0, 0.0)
-        a = np.einsum("inr,imr->inm", jac, jac)
-        g = np.einsum("inr,ir->in", jac, r0)
+        if jacobian_fn is not None:
+            r0, jac_rn = jacobian_fn(params)  # (I, R), (I, R, N)
+            ok = np.all(np.isfinite(jac_rn), axis=(1, 2)) & np.all(np.isfinite(r0), axis=1)
+            jac_rn = np.where(ok[:, None, None], jac_rn, 0.0)
+            r0 = np.where(ok[:, None], r0, 0.0)
+            a = np.matmul(jac_rn.transpose(0, 2, 1), jac_rn)
+            g = np.einsum("irn,ir->in", jac_rn, r0)
+        else:
+            h = config.fd_step * (1.0 + np.abs(params))  # (I, N)
+            probes = np.concatenate([params[:, None, :], params[:, None, :] + h[:, :, None] * eye], axis=1)
+            res = residual_fn(probes.reshape(n_i * (n + 1), n)).reshape(n_i, n + 1, -1)
+            r0 = res[:, 0]
+            jac = (res[:, 1:] - r0[:, None]) / h[:, :, None]  # (I, N, R)
+            ok = np.all(np.isfinite(jac), axis=(1, 2)) & np.all(np.isfinite(r0), axis=1)
+            jac = np.where(ok[:, None, None], jac, 0.0)
+            r0 = np.where(ok[:, None], r0, 0.0)
+            a = np.einsum("inr,imr->inm", jac, jac)
+            g = np.einsum("inr,ir->in", jac, r0)
         diag = np.einsum("inn->in", a) + config.ridge
         lam = damping[:, None] * factors[None, :]  # (I, F)
         system = a[:, None] + lam[:, :, None, None] * (diag[:, None, :, None] * eye)

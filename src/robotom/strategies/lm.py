@@ -20,9 +20,10 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..lm import lm_iterate
+from ..lm import JacobianFn, lm_iterate
 from ..observation import fill_track
 from ..rollout import onestep_residuals
+from ..tangents import onestep_jacobian
 from .base import Bank, Problem, Strategy, finite
 
 
@@ -48,6 +49,30 @@ def onestep_residual_fn(problem: Problem, bank: Bank) -> Callable[[np.ndarray], 
     return residuals
 
 
+def exact_jacobians(problem: Problem) -> bool:
+    """Whether the Jacobians come from the kernels' forward mode (:mod:`robotom.tangents`): when the
+    configuration asks for it and the world has kernels; else forward differences."""
+    return problem.config.lm.jacobian == "forward" and problem.world.kernel_spec() is not None
+
+
+def onestep_jacobian_fn(problem: Problem, bank: Bank) -> JacobianFn | None:
+    """The one-step residuals of :func:`onestep_residual_fn` with their exact Jacobian ``(P, R, N)``;
+    ``None`` where :func:`exact_jacobians` says differences."""
+    if not exact_jacobians(problem):
+        return None
+    world, layers = problem.world, problem.layers
+    traj = fill_track(bank.traj)
+
+    def jacobian(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        got = onestep_jacobian(world, params, layers, bank.scene, traj)
+        assert got is not None  # exact_jacobians checked the world has kernels
+        res, jac = got
+        n = params.shape[0]
+        return res.reshape(n, -1), jac.reshape(n, -1, jac.shape[-1])
+
+    return jacobian
+
+
 def random_starts(problem: Problem, rng: np.random.Generator, n: int) -> np.ndarray:
     """``n`` random starts ``(n, N_w)``, weights from U[-init_range, init_range]."""
     c = problem.config.lm
@@ -62,8 +87,10 @@ def iterate(
     residuals: Callable[[np.ndarray], np.ndarray],
     budget: int,
     trace: list[float] | None,
+    jacobian: JacobianFn | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``budget`` LM iterations on ``residuals``; returns parameters, dampings and bank distances.
+    """``budget`` LM iterations on ``residuals`` (Jacobian from ``jacobian``, else differences);
+    returns parameters, dampings and bank distances.
 
     With ``trace``, the best bank distance per trajectory after every iteration is appended.
     """
@@ -76,7 +103,7 @@ def iterate(
             last[:] = [fit(p)]
             trace.append(float(np.nan_to_num(last[0], nan=np.inf).min()) / k)
 
-    params, damping, _ = lm_iterate(params, damping, residuals, budget, problem.config.lm, record)
+    params, damping, _ = lm_iterate(params, damping, residuals, budget, problem.config.lm, record, jacobian)
     return params, damping, finite(last[0] if last else fit(params))
 
 
@@ -93,8 +120,10 @@ class LMStrategy(Strategy):
         return config.lm_iterations
 
     def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
-        # a Jacobian by forward differences (N_w + 1 residual evaluations) and the trial steps
-        return float(n_weights + 1 + len(config.lm.trial_factors))
+        # the Jacobian (forward mode: about three rollouts' work, measured by ``robotom bench``;
+        # forward differences: N_w + 1 residual evaluations) and the trial steps
+        jacobian = 3.0 if config.lm.jacobian == "forward" else float(n_weights + 1)
+        return jacobian + len(config.lm.trial_factors)
 
     def init_island(self, problem: Problem, rng: np.random.Generator) -> LMIsland:
         return LMIsland(weights=random_starts(problem, rng, 1)[0], damping=float(problem.config.lm.init_damping))
@@ -112,7 +141,8 @@ class LMStrategy(Strategy):
         params = np.stack([s.weights for s in islands])
         damping = np.array([s.damping for s in islands])
         residuals = onestep_residual_fn(problem, bank)
-        params, damping, f = iterate(problem, bank, params, damping, residuals, budget, trace)
+        params, damping, f = iterate(problem, bank, params, damping, residuals, budget, trace,
+                                     onestep_jacobian_fn(problem, bank))
         return [LMIsland(params[i].copy(), float(damping[i]), float(f[i]), s.phases + 1) for i, s in enumerate(islands)]
 
     def candidates(self, island: LMIsland) -> tuple[np.ndarray, np.ndarray]:

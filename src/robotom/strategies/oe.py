@@ -36,10 +36,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ..lm import JacobianFn
 from ..observation import seen_frames
 from ..rollout import rollout
+from ..tangents import rollout_jacobian
 from .base import Bank, Problem, finite
-from .lm import LMIsland, LMStrategy, iterate, random_starts
+from .lm import LMIsland, LMStrategy, exact_jacobians, iterate, random_starts
 
 #: horizons (fractions of the path) of a fresh island's output-error stages
 HORIZON_STAGES = (0.1, 0.25, 0.5, 1.0)
@@ -58,10 +60,32 @@ def output_residual_fn(problem: Problem, bank: Bank, horizon: int) -> Callable[[
     mask = seen[None, ..., None].astype(np.float64)
 
     def residuals(params: np.ndarray) -> np.ndarray:
-        pred = rollout(world, params, layers, bank.scene)[:, :, 1 : horizon + 1, :2]
+        pred = rollout(world, params, layers, bank.scene, horizon)[:, :, 1:, :2]
         return ((pred - target) * mask).reshape(params.shape[0], -1)
 
     return residuals
+
+
+def output_jacobian_fn(problem: Problem, bank: Bank, horizon: int) -> JacobianFn | None:
+    """:func:`output_residual_fn`'s residuals with their exact Jacobian ``(P, R, N)``, from the
+    rollout's forward mode (:mod:`robotom.tangents`); ``None`` where it takes differences."""
+    if not exact_jacobians(problem):
+        return None
+    world, layers = problem.world, problem.layers
+    obs = bank.traj[:, 1 : horizon + 1, :2]
+    seen = seen_frames(obs)
+    target = np.where(seen[..., None], obs, 0.0)
+    mask = seen[None, ..., None].astype(np.float64)
+
+    def jacobian(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        got = rollout_jacobian(world, params, layers, bank.scene, horizon)
+        assert got is not None  # exact_jacobians checked the world has kernels
+        poses, jac = got
+        n = params.shape[0]
+        res = (poses[:, :, 1:, :2] - target) * mask
+        return res.reshape(n, -1), (jac[:, :, 1:] * mask[..., None]).reshape(n, -1, jac.shape[-1])
+
+    return jacobian
 
 
 @dataclass(frozen=True)
@@ -118,7 +142,8 @@ class OEStrategy(LMStrategy):
             p, d = params[idx], damping[idx]
             traced: list[float] | None = [] if trace is not None else None  # bank distances only when traced
             if budget > 0:
-                p, d, f[idx] = iterate(problem, bank, p, d, output_residual_fn(problem, bank, horizon), budget, traced)
+                p, d, f[idx] = iterate(problem, bank, p, d, output_residual_fn(problem, bank, horizon), budget, traced,
+                                       output_jacobian_fn(problem, bank, horizon))
             else:
                 f[idx] = finite(fit(p))
             params[idx], damping[idx] = p, d

@@ -1,0 +1,417 @@
+"""Forward-mode derivatives of the kernels: Jacobians of rollouts and one-step residuals.
+
+The observers fit by Levenberg-Marquardt (:mod:`robotom.lm`), which needs
+the Jacobian of the residuals with respect to a model's ``N`` parameters.
+Forward differences take ``N + 1`` rollouts per model and iteration (23 for
+the car's 2-4-2 network, 31 for the trap car's 4-4-2), each bound by
+transcendental functions (:mod:`robotom.kernels`). These kernels run each
+rollout once and carry beside every state variable its tangent, the
+derivative with respect to all ``N`` parameters (forward mode): the
+transcendental functions are evaluated once per step, and the tangents cost
+a few multiply-adds per parameter.
+
+The chain rule, step by step (the kernels' own order of operations, so that
+the poses these kernels return are the rollout kernel's bit for bit):
+
+- sensor reading ``s = (1 + cos phi) / 2 / (1 + d^2 / r^2)`` of a source at
+  distance ``d`` and angle ``phi`` off the sensor's axis; its partials with
+  respect to the pose ``(x, y, h)`` are written out in :func:`_sensor_d`;
+- network layers ``z_j = b_j + sum_i W_ji a_i``, ``a'_j = (2/pi) atan z_j``
+  (Section 3): ``dz_j = sum_i W_ji da_i + a_i dW_ji + db_j``,
+  ``da'_j = (2/pi) dz_j / (1 + z_j^2)``;
+- the motor lag ``m <- a m + (1 - a) o`` (lagged networks): ``dm <- a dm +
+  (1 - a) do + (m - o) da``, with ``da = +-1`` for the lag's own parameter
+  (the triangle fold of :func:`robotom.kernels._lag`);
+- the body, :func:`robotom.kernels._body_step`: car ``v = v_max o_0``,
+  ``turn = |v| steer_max o_1 dt^2`` (Section 4); e-puck ``v = v_max (o_0 +
+  o_1) / 2``, ``turn = v_max (o_1 - o_0) dt / axle``;
+- the Euler step ``x += v dt cos h``, ``y += v dt sin h``, ``h += turn``.
+
+Where the dynamics are not differentiable (``|v|`` at 0, the fold's
+corners) the kernels take one side's derivative. The NumPy twin of each
+kernel is central differences of the reference implementation
+(:func:`rollout_jacobian_reference`, :func:`onestep_jacobian_reference`);
+``tests/test_tangents.py`` checks that they agree.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+from numba import njit, prange
+
+from .controller import is_lagged, n_params
+from .kernels import CAR_BODY, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _lag, _unpack
+from .rollout import HEADING_SCALE, _kernel_spec, onestep_residuals_reference, rollout_reference
+from .worlds.base import Scene, World
+
+
+@njit(cache=True, inline="always")
+def _sensor_d(x, y, ux, uy, sx, sy, radius, reference, part, i):
+    """One sensor's reading (as :func:`robotom.kernels._sensor`) and, into ``part[i]``, its
+    partials with respect to ``(x, y, h)``.
+
+    With ``v`` the vector from the sensor to the source, ``c = u.v / d`` and
+    ``g = 1 / (1 + d^2 / r^2)``: ``ds = g (dc - (1 + c) g (v.dv) 2 / r^2) / 2``,
+    ``dc = d(u.v) / d - c (v.dv) / d^2``. Moving the body by ``dx`` moves ``v``
+    by ``-dx``; turning it turns the axis ``u`` by 90 degrees (``du = (-u_y,
+    u_x)``) and moves the sensor by ``radius du``.
+    """
+    vx = sx - (x + radius * ux)
+    vy = sy - (y + radius * uy)
+    d2 = vx * vx + vy * vy
+    d = math.sqrt(d2)
+    den = 1.0 + d2 / (reference * reference)
+    g = 1.0 / den
+    q = 2.0 / (reference * reference)
+    # v.dv for x, y, h
+    vdx = -vx
+    vdy = -vy
+    cross = ux * vy - uy * vx  # du.v, the only change of u.v when turning (u.du = 0)
+    vdh = -radius * cross
+    if d > 1e-12:
+        uv = ux * vx + uy * vy
+        cos_phi = uv / d
+        inv_d2 = 1.0 / d2
+        dcx = -ux / d - cos_phi * vdx * inv_d2
+        dcy = -uy / d - cos_phi * vdy * inv_d2
+        dch = cross / d - cos_phi * vdh * inv_d2
+    else:
+        cos_phi = 1.0
+        dcx = 0.0
+        dcy = 0.0
+        dch = 0.0
+    s = 0.5 * (1.0 + cos_phi) / den
+    k = (1.0 + cos_phi) * g * q
+    part[i, 0] = 0.5 * g * (dcx - k * vdx)
+    part[i, 1] = 0.5 * g * (dcy - k * vdy)
+    part[i, 2] = 0.5 * g * (dch - k * vdh)
+    return s
+
+
+@njit(cache=True, inline="always")
+def _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf, part):
+    """:func:`robotom.kernels._sense`, with every reading's partials in ``part`` (n_in, 3)."""
+    lux = ch * ca - sh * sa
+    luy = sh * ca + ch * sa
+    rux = ch * ca + sh * sa
+    ruy = sh * ca - ch * sa
+    buf[0] = _sensor_d(x, y, lux, luy, lx, ly, radius, lref, part, 0)
+    buf[1] = _sensor_d(x, y, rux, ruy, lx, ly, radius, lref, part, 1)
+    if n_trap > 0:
+        buf[2] = _sensor_d(x, y, lux, luy, tx, ty, radius, tref, part, 2)
+        buf[3] = _sensor_d(x, y, rux, ruy, tx, ty, radius, tref, part, 3)
+
+
+@njit(cache=True, inline="always")
+def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_tan, from_state):
+    """:func:`robotom.kernels._forward` with tangents; returns ``(outputs, their tangents)``.
+
+    The inputs' tangents are ``part[i] . (dx, dy, dh)`` (``state_tan`` rows 0-2)
+    when ``from_state``; otherwise the inputs are constants (observed poses).
+    """
+    off = 0
+    cur = buf_a
+    nxt = buf_b
+    tcur = tan_a
+    tnxt = tan_b
+    for l in range(layers.shape[0] - 1):
+        n_in = layers[l]
+        n_out = layers[l + 1]
+        boff = off + n_in * n_out
+        for j in range(n_out):
+            s = params[boff + j]
+            row = off + j * n_in
+            for i in range(n_in):
+                s += params[row + i] * cur[i]
+            if l == 0:
+                if from_state:
+                    cx = 0.0
+                    cy = 0.0
+                    chh = 0.0
+                    for i in range(n_in):
+                        cx += params[row + i] * part[i, 0]
+                        cy += params[row + i] * part[i, 1]
+                        chh += params[row + i] * part[i, 2]
+                    for n in range(n_tan):
+                        tnxt[j, n] = cx * state_tan[0, n] + cy * state_tan[1, n] + chh * state_tan[2, n]
+                else:
+                    for n in range(n_tan):
+                        tnxt[j, n] = 0.0
+            else:
+                for n in range(n_tan):
+                    tnxt[j, n] = 0.0
+                for i in range(n_in):
+                    wji = params[row + i]
+                    for n in range(n_tan):
+                        tnxt[j, n] += wji * tcur[i, n]
+            for i in range(n_in):
+                tnxt[j, row + i] += cur[i]
+            tnxt[j, boff + j] += 1.0
+            nxt[j] = TWO_OVER_PI * math.atan(s)
+            f = TWO_OVER_PI / (1.0 + s * s)
+            for n in range(n_tan):
+                tnxt[j, n] *= f
+        off = boff + n_out
+        tmp = cur
+        cur = nxt
+        nxt = tmp
+        tmp2 = tcur
+        tcur = tnxt
+        tnxt = tmp2
+    return cur, tcur
+
+
+@njit(cache=True, inline="always")
+def _lag_slope(w, lag_off, j):
+    """The derivative of :func:`robotom.kernels._lag` with respect to its parameter (+-1)."""
+    p = w[lag_off + j]
+    a = abs(p) % (2.0 * LAG_MAX)
+    sign = 1.0 if p >= 0.0 else -1.0
+    return -sign if a > LAG_MAX else sign
+
+
+@njit(cache=True, inline="always")
+def _lagged_d(w, lag_off, o, to, m0, m1, state_tan, n_tan):
+    """:func:`robotom.kernels._lagged` with the motor states' tangents (``state_tan`` rows 3, 4)
+    updated in place; returns the new ``(m0, m1)``."""
+    a0 = _lag(w, lag_off, 0)
+    a1 = _lag(w, lag_off, 1)
+    for n in range(n_tan):
+        state_tan[3, n] = a0 * state_tan[3, n] + (1.0 - a0) * to[0, n]
+        state_tan[4, n] = a1 * state_tan[4, n] + (1.0 - a1) * to[1, n]
+    state_tan[3, lag_off] += (m0 - o[0]) * _lag_slope(w, lag_off, 0)
+    state_tan[4, lag_off + 1] += (m1 - o[1]) * _lag_slope(w, lag_off, 1)
+    return a0 * m0 + (1.0 - a0) * o[0], a1 * m1 + (1.0 - a1) * o[1]
+
+
+@njit(cache=True, inline="always")
+def _body_d(body, dt, vmax, third, o0, o1):
+    """Partials of :func:`robotom.kernels._body_step`'s ``(v, turn)`` with respect to ``(o0, o1)``."""
+    if body == CAR_BODY:
+        v = vmax * o0
+        sign = 1.0 if v >= 0.0 else -1.0
+        return vmax, 0.0, sign * vmax * third * o1 * dt * dt, abs(v) * third * dt * dt
+    if body == EPUCK_BODY:
+        return 0.5 * vmax, 0.5 * vmax, -vmax / third * dt, vmax / third * dt
+    return math.nan, math.nan, math.nan, math.nan
+
+
+@njit(cache=True, inline="always")
+def _scratch(layers, n_pairs, n_tan):
+    """Per-pair tangent buffers: the network's two layer buffers, the pose and motor states',
+    the sensor partials (the kernels' scalar scratch comes from :func:`robotom.kernels._unpack`)."""
+    width = 0
+    for l in range(layers.shape[0]):
+        width = max(width, layers[l])
+    return np.empty((n_pairs, 2, width, n_tan)), np.zeros((n_pairs, 5, n_tan)), np.empty((n_pairs, width, 3))
+
+
+@njit(cache=True, parallel=True)
+def rollout_jacobian_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps,
+                            out, jac, lag_off=-1):
+    """:func:`robotom.kernels.rollout_kernel` (``out`` the same poses, bit for bit) and
+    ``jac[p, k, t, c, n]``, the derivative of position ``c`` (x, y) at step ``t`` with respect
+    to parameter ``n`` of model ``p``; jac (P, K, steps + 1, 2, N), written in place."""
+    n_p = params.shape[0]
+    n_k = lights.shape[0]
+    n_tan = params.shape[1]
+    scratch, dt, vmax, third, radius, lref, tref, ca, sa = _unpack(layers, n_p * n_k, body_p, sensor_p)
+    tans, states, parts = _scratch(layers, n_p * n_k, n_tan)
+    for idx in prange(n_p * n_k):
+        p = idx // n_k
+        k = idx - p * n_k
+        w = params[p]
+        buf_a = scratch[idx, 0]
+        buf_b = scratch[idx, 1]
+        st = states[idx]
+        part = parts[idx]
+        lx = lights[k, 0]
+        ly = lights[k, 1]
+        tx = traps[k, 0]
+        ty = traps[k, 1]
+        x = starts[k, 0]
+        y = starts[k, 1]
+        h = starts[k, 2]
+        out[p, k, 0, 0] = x
+        out[p, k, 0, 1] = y
+        out[p, k, 0, 2] = h
+        for n in range(n_tan):
+            jac[p, k, 0, 0, n] = 0.0
+            jac[p, k, 0, 1, n] = 0.0
+        m0 = 0.0
+        m1 = 0.0
+        for t in range(steps):
+            ch = math.cos(h)
+            sh = math.sin(h)
+            _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a, part)
+            o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan, True)
+            if lag_off >= 0:
+                m0, m1 = _lagged_d(w, lag_off, o, to, m0, m1, st, n_tan)
+                v, turn = _body_step(body, dt, vmax, third, m0, m1)
+                cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, m0, m1)
+                t0 = st[3]
+                t1 = st[4]
+            else:
+                v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
+                cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, o[0], o[1])
+                t0 = to[0]
+                t1 = to[1]
+            vdt = v * dt
+            for n in range(n_tan):
+                dv = cv0 * t0[n] + cv1 * t1[n]
+                dh = st[2, n]
+                st[0, n] += dt * dv * ch - vdt * sh * dh
+                st[1, n] += dt * dv * sh + vdt * ch * dh
+                st[2, n] = dh + ct0 * t0[n] + ct1 * t1[n]
+                jac[p, k, t + 1, 0, n] = st[0, n]
+                jac[p, k, t + 1, 1, n] = st[1, n]
+            x += v * dt * ch
+            y += v * dt * sh
+            h += turn
+            out[p, k, t + 1, 0] = x
+            out[p, k, t + 1, 1] = y
+            out[p, k, t + 1, 2] = h
+
+
+@njit(cache=True, parallel=True)
+def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p, n_trap, heading_scale,
+                            out, jac, lag_off=-1):
+    """:func:`robotom.kernels.onestep_kernel` (``out`` the same residuals, bit for bit) and
+    ``jac[p, k, t, c, n]``, the derivative of residual component ``c`` (dx, dy, scaled
+    dheading) at step ``t`` with respect to parameter ``n``; jac (P, K, T, 3, N), in place.
+
+    The model's inputs are the observed poses, constants: only its outputs
+    (and a lagged network's motor state, carried along) depend on the parameters.
+    """
+    n_p = params.shape[0]
+    n_k = poses.shape[0]
+    n_t = poses.shape[1] - 1
+    n_tan = params.shape[1]
+    scratch, dt, vmax, third, radius, lref, tref, ca, sa = _unpack(layers, n_p * n_k, body_p, sensor_p)
+    tans, states, parts = _scratch(layers, n_p * n_k, n_tan)
+    two_pi = 2.0 * math.pi
+    for idx in prange(n_p * n_k):
+        p = idx // n_k
+        k = idx - p * n_k
+        w = params[p]
+        buf_a = scratch[idx, 0]
+        buf_b = scratch[idx, 1]
+        st = states[idx]
+        part = parts[idx]
+        lx = lights[k, 0]
+        ly = lights[k, 1]
+        tx = traps[k, 0]
+        ty = traps[k, 1]
+        m0 = 0.0
+        m1 = 0.0
+        for t in range(n_t):
+            x = poses[k, t, 0]
+            y = poses[k, t, 1]
+            h = poses[k, t, 2]
+            ch = math.cos(h)
+            sh = math.sin(h)
+            _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a, part)
+            o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan, False)
+            if lag_off >= 0:
+                m0, m1 = _lagged_d(w, lag_off, o, to, m0, m1, st, n_tan)
+                v, turn = _body_step(body, dt, vmax, third, m0, m1)
+                cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, m0, m1)
+                t0 = st[3]
+                t1 = st[4]
+            else:
+                v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
+                cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, o[0], o[1])
+                t0 = to[0]
+                t1 = to[1]
+            for n in range(n_tan):
+                dv = cv0 * t0[n] + cv1 * t1[n]
+                jac[p, k, t, 0, n] = dt * dv * ch
+                jac[p, k, t, 1, n] = dt * dv * sh
+                jac[p, k, t, 2, n] = heading_scale * (ct0 * t0[n] + ct1 * t1[n])
+            out[p, k, t, 0] = x + v * dt * ch - poses[k, t + 1, 0]
+            out[p, k, t, 1] = y + v * dt * sh - poses[k, t + 1, 1]
+            dh = h + turn - poses[k, t + 1, 2]
+            dh -= two_pi * math.floor(dh / two_pi + 0.5)
+            out[p, k, t, 2] = heading_scale * dh
+
+
+def _args(world: World, params: np.ndarray, layers: Sequence[int]):
+    spec = _kernel_spec(world)
+    if spec is None:
+        return None
+    params = np.ascontiguousarray(np.atleast_2d(params), dtype=np.float64)
+    lag_off = n_params(layers) if is_lagged(params.shape[1], layers) else -1
+    return params, np.asarray(layers, dtype=np.int64), lag_off, spec
+
+
+def rollout_jacobian(
+    world: World, params: np.ndarray, layers: Sequence[int], scene: Scene, steps: int | None = None
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Poses ``(P, K, T + 1, 3)`` as :func:`robotom.rollout.rollout`, and the Jacobian of their
+    positions ``(P, K, T + 1, 2, N)``; ``None`` for a world without a kernel (then differences)."""
+    args = _args(world, params, layers)
+    if args is None:
+        return None
+    params, lay, lag_off, (body, body_p, sensor_p, n_trap) = args
+    steps = world.steps if steps is None else int(steps)
+    out = np.empty((params.shape[0], len(scene), steps + 1, 3))
+    jac = np.empty((params.shape[0], len(scene), steps + 1, 2, params.shape[1]))
+    rollout_jacobian_kernel(params, lay, np.ascontiguousarray(scene.lights), np.ascontiguousarray(scene.traps),
+                            np.ascontiguousarray(scene.starts), body, body_p, sensor_p, n_trap, steps, out, jac,
+                            lag_off)
+    return out, jac
+
+
+def onestep_jacobian(
+    world: World, params: np.ndarray, layers: Sequence[int], scene: Scene, traj: np.ndarray,
+    heading_scale: float = HEADING_SCALE,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """One-step residuals ``(P, K, T, 3)`` as :func:`robotom.rollout.onestep_residuals`, and their
+    Jacobian ``(P, K, T, 3, N)``; ``None`` for a world without a kernel."""
+    args = _args(world, params, layers)
+    if args is None:
+        return None
+    params, lay, lag_off, (body, body_p, sensor_p, n_trap) = args
+    n_t = traj.shape[1] - 1
+    out = np.empty((params.shape[0], len(scene), n_t, 3))
+    jac = np.empty((params.shape[0], len(scene), n_t, 3, params.shape[1]))
+    onestep_jacobian_kernel(params, lay, np.ascontiguousarray(traj, dtype=np.float64),
+                            np.ascontiguousarray(scene.lights), np.ascontiguousarray(scene.traps), body, body_p,
+                            sensor_p, n_trap, float(heading_scale), out, jac, lag_off)
+    return out, jac
+
+
+def _central(f, params: np.ndarray, step: float) -> np.ndarray:
+    """Central differences of ``f`` (a function of one parameter row) at every row, last axis N."""
+    params = np.atleast_2d(np.asarray(params, dtype=np.float64))
+    cols = []
+    for n in range(params.shape[1]):
+        h = step * (1.0 + np.abs(params[:, n]))
+        up, down = params.copy(), params.copy()
+        up[:, n] += h
+        down[:, n] -= h
+        fu, fd = f(up), f(down)
+        cols.append((fu - fd) / (2.0 * h).reshape((-1,) + (1,) * (fu.ndim - 1)))
+    return np.stack(cols, axis=-1)
+
+
+def rollout_jacobian_reference(
+    world: World, params: np.ndarray, layers: Sequence[int], scene: Scene, steps: int | None = None,
+    step: float = 1e-6,
+) -> np.ndarray:
+    """The NumPy twin of :func:`rollout_jacobian`'s Jacobian: central differences of
+    :func:`robotom.rollout.rollout_reference`'s positions, ``(P, K, T + 1, 2, N)``."""
+    return _central(lambda p: rollout_reference(world, p, layers, scene, steps)[..., :2], params, step)
+
+
+def onestep_jacobian_reference(
+    world: World, params: np.ndarray, layers: Sequence[int], scene: Scene, traj: np.ndarray,
+    heading_scale: float = HEADING_SCALE, step: float = 1e-6,
+) -> np.ndarray:
+    """The NumPy twin of :func:`onestep_jacobian`'s Jacobian: central differences of
+    :func:`robotom.rollout.onestep_residuals_reference`, ``(P, K, T, 3, N)``."""
+    return _central(lambda p: onestep_residuals_reference(world, p, layers, scene, traj, heading_scale),
+                    params, step)
