@@ -14,6 +14,7 @@ from click.testing import CliRunner
 from robotom.bench import WHATS, BenchConfig, bench, format_table
 from robotom.cli import main
 from robotom.jaxmodel import jax_available
+from robotom.observer_config import ObserverConfig
 from robotom.rollout import onestep_residuals, rollout
 from robotom.tangents import onestep_jacobian, rollout_jacobian
 from robotom.worlds import make_world
@@ -26,7 +27,8 @@ def test_bench_gives_every_row_with_its_sizes_and_speeds():
     assert [(r["env"], r["what"]) for r in rows] == [(e, w) for e in ("car", "epuck") for w in WHATS]
     for r in rows:
         assert r["K"] == 2 and r["robotom"] > 0 and r["numpy"] > 0 and r["jax"] is None
-        assert r["P"] == {"lm-iteration": 5, "oe-iteration": 40}.get(r["what"], 3)
+        obs = ObserverConfig()
+        assert r["P"] == {"lm-iteration": obs.islands, "oe-iteration": obs.islands * obs.oe_starts}.get(r["what"], 3)
         steps = make_world(r["env"]).steps
         assert r["T"] == (steps // 10 if r["what"] == "oe-iteration" else steps)
     jac = [r for r in rows if r["what"].startswith("jacobian")]

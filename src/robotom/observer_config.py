@@ -50,7 +50,7 @@ class ObserverConfig:
     ensemble_floor: float = 0.1
     lm: LMConfig = LMConfig()  #: "lm": the Levenberg-Marquardt settings
     lm_iterations: int = 40  #: "lm", "oe": iterations per estimation phase
-    oe_starts: int = 8  #: "oe": random starts racing in each island, halved at each horizon stage
+    oe_starts: int = 32  #: "oe": random starts racing in each island, halved after each phase
     cma: CMAConfig = CMAConfig()  #: "cmaes": the CMA-ES settings
 
     def __post_init__(self) -> None:

@@ -18,7 +18,7 @@ each restart) fits the output error over a horizon that grows with the
 estimation phases it has done, from a tenth of the path in its first to
 all of it from its fourth on (:data:`HORIZON_STAGES`). Each island is a race
 of ``oe_starts`` random starts, halved after every stage (successive
-halving: 8, 4, 2, then the best one), since which start reaches the
+halving: 32, 16, 8, 4, 2, then the best one), since which start reaches the
 global optimum shows only as the horizon grows; the best start of the race
 is the island's model meanwhile. (A warm start from ``lm``'s
 one-step fit of the filled track was tried and is worse: from noisy
@@ -106,8 +106,10 @@ class OEStrategy(LMStrategy):
     description = "output error: Levenberg-Marquardt on free-running positions against the track, racing starts"
 
     def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
-        # the first stages race several starts (about 2x one start's cost over the four stages)
-        return 2.0 * super().evaluations_per_unit(config, n_weights)
+        # the starts still racing, averaged over the run's phases (the early ones, on short
+        # horizons, cost less per start; this only ranks runs for scheduling)
+        racing = sum(race_size(config.oe_starts, p) for p in range(config.trajectories)) / config.trajectories
+        return racing * super().evaluations_per_unit(config, n_weights)
 
     def init_island(self, problem: Problem, rng: np.random.Generator) -> OEIsland:
         w = random_starts(problem, rng, problem.config.oe_starts)
