@@ -54,34 +54,67 @@ def test_bench_command_prints_json_rows_and_refuses_bad_sizes():
 
 needs_jax = pytest.mark.skipif(not jax_available(), reason="JAX is not installed (pip install 'robotom[jax]')")
 
-
-@needs_jax
-@pytest.mark.parametrize("name", ["car", "car-trap", "epuck"])
-def test_the_jax_twin_computes_what_the_kernels_compute(name):
-    from robotom.jaxmodel import JaxModel
-
-    from test_tangents import case
-
+# JAX runs in a child process: its threads would make every later fork of the test process unsafe.
+TWIN_CHECK = """
+import json, sys
+import numpy as np
+sys.path.insert(0, {tests!r})
+from test_tangents import case
+from robotom.jaxmodel import JaxModel
+from robotom.rollout import onestep_residuals, rollout
+from robotom.tangents import onestep_jacobian, rollout_jacobian
+from robotom.worlds import make_world
+out = {{}}
+for name in ("car", "car-trap", "epuck"):
     world = make_world(name)
     rng = np.random.default_rng(4)
     layers, params, scene = case(world, rng, False)
     model = JaxModel(world, layers, 25)
     poses = rollout(world, params, layers, scene, 25)
-    # The same physics in another order of operations: equal to rounding (measured 4e-14 over 25 steps).
-    np.testing.assert_allclose(np.asarray(model.rollout(params, scene)), poses, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(np.asarray(model.rollout_jacobian(params, scene)),
-                               rollout_jacobian(world, params, layers, scene, 25)[1], rtol=0, atol=1e-9)
     traj = poses[0] + rng.normal(0, 0.3, poses[0].shape)
-    np.testing.assert_allclose(np.asarray(model.onestep(params, scene, traj)),
-                               onestep_residuals(world, params, layers, scene, traj), rtol=0, atol=1e-11)
-    np.testing.assert_allclose(np.asarray(model.onestep_jacobian(params, scene, traj)),
-                               onestep_jacobian(world, params, layers, scene, traj)[1], rtol=0, atol=1e-9)
+    gap = lambda a, b: float(np.abs(np.asarray(a) - b).max())
+    out[name] = [
+        gap(model.rollout(params, scene), poses),
+        gap(model.rollout_jacobian(params, scene), rollout_jacobian(world, params, layers, scene, 25)[1]),
+        gap(model.onestep(params, scene, traj), onestep_residuals(world, params, layers, scene, traj)),
+        gap(model.onestep_jacobian(params, scene, traj), onestep_jacobian(world, params, layers, scene, traj)[1]),
+    ]
+print(json.dumps(out))
+"""
+
+
+@needs_jax
+def test_the_jax_twin_computes_what_the_kernels_compute():
+    import os
+    import subprocess
+    import sys
+
+    tests = os.path.dirname(os.path.abspath(__file__))
+    r = subprocess.run([sys.executable, "-c", TWIN_CHECK.format(tests=tests)], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    gaps = json.loads(r.stdout.strip().splitlines()[-1])
+    assert set(gaps) == {"car", "car-trap", "epuck"}
+    for name, (poses, jac, res, res_jac) in gaps.items():
+        # The same physics in another order of operations (and the C library's
+        # transcendental functions against robotom.fastmath): equal to rounding,
+        # measured at most 4e-14 over 25 steps.
+        assert poses < 1e-11 and res < 1e-11, name
+        assert jac < 1e-9 and res_jac < 1e-9, name
 
 
 @needs_jax
 def test_bench_fills_the_jax_column_when_jax_is_installed():
-    rows = bench(BenchConfig(envs=("car",), **TINY))
-    assert all((r["jax"] is None) == r["what"].endswith("iteration") for r in rows)
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "robotom", "bench", "--json", "--env", "car", "--lights", "2",
+                        "--candidates", "3", "--min-seconds", "0"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(r.stdout)
+    assert [row["what"] for row in rows] == list(WHATS)
+    assert all((row["jax"] is None) == row["what"].endswith("iteration") for row in rows)
+    assert all(row["jax"] is None or row["jax"] > 0 for row in rows)
 
 
 def test_without_jax_the_twin_says_how_to_install_it(monkeypatch):

@@ -137,6 +137,27 @@ def test_a_swap_killed_half_way_is_repaired(tmp_path):
     assert (tmp_path / ".out.old").is_dir()
 
 
+def test_a_temporary_file_left_by_a_killed_reproduce_is_not_part_of_the_result(tmp_path):
+    # A kill between an atomic write's temporary file and its rename leaves the
+    # temporary in reproduce's work folder, which survives kills; the next run
+    # must not carry it into the result.
+    from robotom.io import atomic_write_text
+
+    out = tmp_path / "out"
+    with Output(out, "reproduce") as place:
+        work = place.work_folder()
+        atomic_write_text(work / "figures" / "fig.png", "done")
+        stray = work / "figures" / ".fig11_exploitation.png.2xkuj5t4.tmp"
+        stray.write_bytes(b"")
+        keep = work / "figures" / "notes.tmp"  # not an atomic write's temporary: kept
+        keep.write_text("x")
+    with Output(out, "reproduce") as place:
+        work = place.work_folder()
+        assert not stray.exists() and keep.exists() and (work / "figures" / "fig.png").read_text() == "done"
+        place.commit(work)
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["fig.png", "notes.tmp"]
+
+
 def test_glob_characters_in_the_name_touch_no_other_folder(tmp_path):
     (tmp_path / ".victim.robotom-staging-abc").mkdir()  # another command's staging folder
     with Output(tmp_path / "*"):

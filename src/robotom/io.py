@@ -8,11 +8,34 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+
+#: the temporary files :func:`atomic_write_bytes` writes before the rename: ``.NAME.XXXXXXXX.tmp``
+_TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp$")
+
+
+def remove_stale_temporaries(folder: str | Path) -> list[Path]:
+    """Remove, anywhere under ``folder``, the temporary files of atomic writes that a killed process
+    left behind (a kill between writing one and renaming it into place); returns them.
+
+    Only for a folder no one else is writing in (robotom holds its lock)."""
+    gone = []
+    for root, _dirs, files in os.walk(folder):
+        for name in files:
+            if _TEMPORARY.match(name):
+                path = Path(root) / name
+                try:
+                    path.unlink()
+                except FileNotFoundError:
+                    continue
+                gone.append(path)
+    return gone
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:

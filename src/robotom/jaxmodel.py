@@ -22,11 +22,13 @@ from .worlds.base import World
 
 
 def jax_available() -> bool:
-    try:
-        import jax  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether JAX can be imported (found without importing it: its threads make later forks unsafe)."""
+    import importlib.util
+    import sys
+
+    if "jax" in sys.modules:
+        return sys.modules["jax"] is not None
+    return importlib.util.find_spec("jax") is not None
 
 
 def _jax() -> Any:

@@ -1,7 +1,8 @@
 """The hot loops: Numba kernels for P controllers x K scenes x T steps.
 
 :func:`rollout_kernel` simulates every pair (controller p, scene k) for T
-steps in parallel over the P*K pairs (``prange``); :func:`onestep_kernel`
+steps, in blocks of pairs side by side on SIMD lanes, the blocks in
+parallel (``prange``); :func:`onestep_kernel`
 puts every controller at every observed pose for one step (teacher-forced
 residuals). Both repeat, inline, the reference physics of
 :mod:`robotom.worlds`: the sensor model of
@@ -10,8 +11,10 @@ residuals). Both repeat, inline, the reference physics of
 (:func:`_body_step`, written once for both kernels, so that a controller's
 one-step prediction from a pose of its own rollout is that rollout's next
 pose bit for bit). Scratch buffers are allocated once per call, never inside
-the step loop. ``tests/test_kernels.py`` checks the kernels against the
-NumPy reference for every registered world.
+the step loop. The arctangent, sine and cosine are :mod:`robotom.fastmath`'s
+(vectorisable, within three units in the last place of the C library's).
+``tests/test_kernels.py`` checks the kernels against the NumPy reference
+for every registered world.
 
 A model may carry a motor lag (:mod:`robotom.controller`, "lagged
 networks"): then ``lag_off`` is the index in each parameter row where its
@@ -37,7 +40,11 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .fastmath import atan, sincos
+
 TWO_OVER_PI = 2.0 / math.pi
+#: pairs (controller, scene) that the rollout kernel steps side by side, one per SIMD lane
+BLOCK = 32
 
 #: body code of the paper's three-wheeled car (:mod:`robotom.worlds.car`)
 CAR_BODY = 0
@@ -99,7 +106,7 @@ def _forward(params, layers, buf_a, buf_b):
             row = off + j * n_in
             for i in range(n_in):
                 s += params[row + i] * cur[i]
-            nxt[j] = TWO_OVER_PI * math.atan(s)
+            nxt[j] = TWO_OVER_PI * atan(s)
         off = boff + n_out
         tmp = cur
         cur = nxt
@@ -112,13 +119,17 @@ LAG_MAX = 0.99
 
 
 @njit(cache=True, inline="always")
+def _fold(value):
+    """A lag parameter folded into [0, LAG_MAX] (a triangle wave, the identity on
+    [0, LAG_MAX]: no flat region, where a fit could not move it)."""
+    a = abs(value) % (2.0 * LAG_MAX)
+    return 2.0 * LAG_MAX - a if a > LAG_MAX else a
+
+
+@njit(cache=True, inline="always")
 def _lag(w, lag_off, j):
-    """Lag ``j`` of the parameter row ``w``: the parameter folded into [0, LAG_MAX]
-    (a triangle wave, the identity on [0, LAG_MAX]: no flat region, where a fit could not move it)."""
-    a = abs(w[lag_off + j]) % (2.0 * LAG_MAX)
-    if a > LAG_MAX:
-        return 2.0 * LAG_MAX - a
-    return a
+    """Lag ``j`` of the parameter row ``w`` (:func:`_fold`)."""
+    return _fold(w[lag_off + j])
 
 
 @njit(cache=True, inline="always")
@@ -166,54 +177,135 @@ def _unpack(layers, n_pairs, body_p, sensor_p):
     angle = sensor_p[1]
     # dt, max speed, third (car: max steering, rad; e-puck: axle, cm),
     # sensor radius, light and trap references, cos and sin of the sensor angle
-    return scratch, body_p[0], body_p[1], body_p[2], sensor_p[0], sensor_p[2], sensor_p[3], math.cos(angle), math.sin(angle)
+    sa, ca = sincos(angle)
+    return scratch, body_p[0], body_p[1], body_p[2], sensor_p[0], sensor_p[2], sensor_p[3], ca, sa
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _pair(q, n_k):
+    """Controller and scene of pair ``q`` (scenes vary fastest)."""
+    p = q // n_k
+    return p, q - p * n_k
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, lag_off=-1):
     """Fill ``out[p, k, t] = (x, y, heading)`` for every controller, scene and step.
 
     params (P, N_w) float64 (``N_w + 2`` for lagged networks, ``lag_off`` =
     ``N_w``); layers (L,) int64; lights, traps (K, 2); starts (K, 3); body a
     code of :data:`BODIES`; out (P, K, steps + 1, 3), written in place.
+
+    The P*K pairs go in blocks of :data:`BLOCK` (``prange`` over blocks); a
+    block's state, inputs and weights are stored lane by lane, and every
+    stage of a step is a loop over the lanes with no call and no branch in
+    it (:mod:`robotom.fastmath`), so the compiler runs the lanes on SIMD
+    registers. The arithmetic per pair is that of :func:`onestep_kernel`
+    (the same helpers, in the same order), so a pair's path does not depend
+    on its block.
     """
     n_p = params.shape[0]
     n_k = lights.shape[0]
-    scratch, dt, vmax, third, radius, lref, tref, ca, sa = _unpack(layers, n_p * n_k, body_p, sensor_p)
-    for idx in prange(n_p * n_k):
-        p = idx // n_k
-        k = idx - p * n_k
-        w = params[p]
-        buf_a = scratch[idx, 0]
-        buf_b = scratch[idx, 1]
-        lx = lights[k, 0]
-        ly = lights[k, 1]
-        tx = traps[k, 0]
-        ty = traps[k, 1]
-        x = starts[k, 0]
-        y = starts[k, 1]
-        h = starts[k, 2]
-        out[p, k, 0, 0] = x
-        out[p, k, 0, 1] = y
-        out[p, k, 0, 2] = h
-        m0 = 0.0
-        m1 = 0.0
+    n_w = params.shape[1]
+    n_pairs = n_p * n_k
+    n_layers = layers.shape[0]
+    width = 0
+    for l in range(n_layers):
+        width = max(width, layers[l])
+    dt, vmax, third = body_p[0], body_p[1], body_p[2]
+    radius, lref, tref = sensor_p[0], sensor_p[2], sensor_p[3]
+    sa, ca = sincos(sensor_p[1])
+    B = BLOCK
+    for blk in prange((n_pairs + B - 1) // B):
+        lo = blk * B
+        n = min(B, n_pairs - lo)
+        w = np.empty((n_w, B))  # weights, lane by lane (a padded lane repeats the last pair)
+        st = np.empty((9, B))  # x, y, h, cos h, sin h, light x, y, trap x, y
+        m = np.zeros((2, B))  # lagged outputs
+        buf = np.empty((2, width, B))
+        for i in range(B):
+            p, k = _pair(lo + min(i, n - 1), n_k)
+            for j in range(n_w):
+                w[j, i] = params[p, j]
+            st[0, i] = starts[k, 0]
+            st[1, i] = starts[k, 1]
+            st[2, i] = starts[k, 2]
+            st[5, i] = lights[k, 0]
+            st[6, i] = lights[k, 1]
+            st[7, i] = traps[k, 0]
+            st[8, i] = traps[k, 1]
+        for i in range(n):
+            p, k = _pair(lo + i, n_k)
+            out[p, k, 0, 0] = st[0, i]
+            out[p, k, 0, 1] = st[1, i]
+            out[p, k, 0, 2] = st[2, i]
+        inp = buf[0]
         for t in range(steps):
-            ch = math.cos(h)
-            sh = math.sin(h)
-            _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a)
-            o = _forward(w, layers, buf_a, buf_b)
+            for i in range(B):  # sensors (:func:`_sense`)
+                sh, ch = sincos(st[2, i])
+                st[3, i] = ch
+                st[4, i] = sh
+                x = st[0, i]
+                y = st[1, i]
+                lux = ch * ca - sh * sa
+                luy = sh * ca + ch * sa
+                rux = ch * ca + sh * sa
+                ruy = sh * ca - ch * sa
+                inp[0, i] = _sensor(x, y, lux, luy, st[5, i], st[6, i], radius, lref)
+                inp[1, i] = _sensor(x, y, rux, ruy, st[5, i], st[6, i], radius, lref)
+                if n_trap > 0:
+                    inp[2, i] = _sensor(x, y, lux, luy, st[7, i], st[8, i], radius, tref)
+                    inp[3, i] = _sensor(x, y, rux, ruy, st[7, i], st[8, i], radius, tref)
+            off = 0
+            cur = 0
+            for l in range(n_layers - 1):  # the network (:func:`_forward`), neuron by neuron
+                n_in = layers[l]
+                n_out = layers[l + 1]
+                boff = off + n_in * n_out
+                a = buf[cur]
+                z = buf[1 - cur]
+                for j in range(n_out):  # innermost loops over lanes: those are vectorised
+                    row = off + j * n_in
+                    for i in range(B):
+                        z[j, i] = w[boff + j, i]
+                    for q in range(n_in):
+                        for i in range(B):
+                            z[j, i] += w[row + q, i] * a[q, i]
+                    for i in range(B):
+                        z[j, i] = TWO_OVER_PI * atan(z[j, i])
+                off = boff + n_out
+                cur = 1 - cur
+            o = buf[cur]
             if lag_off >= 0:
-                m0, m1 = _lagged(w, lag_off, o, m0, m1)
-                v, turn = _body_step(body, dt, vmax, third, m0, m1)
-            else:
-                v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
-            x += v * dt * ch
-            y += v * dt * sh
-            h += turn
-            out[p, k, t + 1, 0] = x
-            out[p, k, t + 1, 1] = y
-            out[p, k, t + 1, 2] = h
+                for i in range(B):
+                    a0 = _fold(w[lag_off, i])
+                    a1 = _fold(w[lag_off + 1, i])
+                    m[0, i] = a0 * m[0, i] + (1.0 - a0) * o[0, i]
+                    m[1, i] = a1 * m[1, i] + (1.0 - a1) * o[1, i]
+                o = m
+            if body == CAR_BODY:
+                for i in range(B):
+                    v, turn = _body_step(CAR_BODY, dt, vmax, third, o[0, i], o[1, i])
+                    st[0, i] += v * dt * st[3, i]
+                    st[1, i] += v * dt * st[4, i]
+                    st[2, i] += turn
+            elif body == EPUCK_BODY:
+                for i in range(B):
+                    v, turn = _body_step(EPUCK_BODY, dt, vmax, third, o[0, i], o[1, i])
+                    st[0, i] += v * dt * st[3, i]
+                    st[1, i] += v * dt * st[4, i]
+                    st[2, i] += turn
+            else:  # an unknown body: NaN
+                for i in range(B):
+                    v, turn = _body_step(body, dt, vmax, third, o[0, i], o[1, i])
+                    st[0, i] += v * dt * st[3, i]
+                    st[1, i] += v * dt * st[4, i]
+                    st[2, i] += turn
+            for i in range(n):
+                p, k = _pair(lo + i, n_k)
+                out[p, k, t + 1, 0] = st[0, i]
+                out[p, k, t + 1, 1] = st[1, i]
+                out[p, k, t + 1, 2] = st[2, i]
 
 
 @njit(cache=True, parallel=True)
@@ -250,7 +342,7 @@ def distance_kernel(model, actor, metric, out):
         out[p] = s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p, n_trap, heading_scale, out, lag_off=-1):
     """One-step (teacher-forced) residuals of every controller on observed poses.
 
@@ -269,35 +361,71 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
     n_p = params.shape[0]
     n_k = poses.shape[0]
     n_t = poses.shape[1] - 1
-    scratch, dt, vmax, third, radius, lref, tref, ca, sa = _unpack(layers, n_p * n_k, body_p, sensor_p)
+    n_in = layers[0]
+    n_layers = layers.shape[0]
+    width = 0
+    for l in range(n_layers):
+        width = max(width, layers[l])
+    dt, vmax, third = body_p[0], body_p[1], body_p[2]
+    radius, lref, tref = sensor_p[0], sensor_p[2], sensor_p[3]
+    sa, ca = sincos(sensor_p[1])
     two_pi = 2.0 * math.pi
-    for idx in prange(n_p * n_k):
-        p = idx // n_k
-        k = idx - p * n_k
-        w = params[p]
-        buf_a = scratch[idx, 0]
-        buf_b = scratch[idx, 1]
-        lx = lights[k, 0]
-        ly = lights[k, 1]
-        tx = traps[k, 0]
-        ty = traps[k, 1]
-        m0 = 0.0
-        m1 = 0.0
+    # What the model senses at an observed pose does not depend on the model: the
+    # inputs, and the heading's cosine and sine, once per scene and step for all P.
+    sensed = np.empty((n_k, n_in + 2, n_t))
+    for k in prange(n_k):
+        buf = np.empty(4)
         for t in range(n_t):
-            x = poses[k, t, 0]
-            y = poses[k, t, 1]
-            h = poses[k, t, 2]
-            ch = math.cos(h)
-            sh = math.sin(h)
-            _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a)
-            o = _forward(w, layers, buf_a, buf_b)
-            if lag_off >= 0:
-                m0, m1 = _lagged(w, lag_off, o, m0, m1)
-                v, turn = _body_step(body, dt, vmax, third, m0, m1)
-            else:
-                v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
-            out[p, k, t, 0] = x + v * dt * ch - poses[k, t + 1, 0]
-            out[p, k, t, 1] = y + v * dt * sh - poses[k, t + 1, 1]
-            dh = h + turn - poses[k, t + 1, 2]
+            sh, ch = sincos(poses[k, t, 2])
+            _sense(poses[k, t, 0], poses[k, t, 1], ch, sh, ca, sa, lights[k, 0], lights[k, 1], traps[k, 0],
+                   traps[k, 1], radius, lref, tref, n_trap, buf)
+            for i in range(n_in):
+                sensed[k, i, t] = buf[i]
+            sensed[k, n_in, t] = ch
+            sensed[k, n_in + 1, t] = sh
+    scratch = np.empty((n_p * n_k, 2, width, n_t))
+    for idx in prange(n_p * n_k):
+        p, k = _pair(idx, n_k)
+        w = params[p]
+        # the network on every step at once (:func:`_forward`; steps are the SIMD lanes)
+        off = 0
+        cur = 0
+        for l in range(n_layers - 1):
+            n_a = layers[l]
+            n_out = layers[l + 1]
+            boff = off + n_a * n_out
+            a = sensed[k] if l == 0 else scratch[idx, cur]
+            z = scratch[idx, 1 - cur] if l > 0 else scratch[idx, 0]
+            for j in range(n_out):
+                row = off + j * n_a
+                b = w[boff + j]
+                for t in range(n_t):
+                    z[j, t] = b
+                for q in range(n_a):
+                    wq = w[row + q]
+                    for t in range(n_t):
+                        z[j, t] += wq * a[q, t]
+                for t in range(n_t):
+                    z[j, t] = TWO_OVER_PI * atan(z[j, t])
+            off = boff + n_out
+            cur = 0 if l == 0 else 1 - cur
+        o = scratch[idx, cur]
+        if lag_off >= 0:  # the motor state, carried along the observed poses (:func:`_lagged`)
+            a0 = _fold(w[lag_off])
+            a1 = _fold(w[lag_off + 1])
+            m0 = 0.0
+            m1 = 0.0
+            for t in range(n_t):
+                m0 = a0 * m0 + (1.0 - a0) * o[0, t]
+                m1 = a1 * m1 + (1.0 - a1) * o[1, t]
+                o[0, t] = m0
+                o[1, t] = m1
+        for t in range(n_t):
+            v, turn = _body_step(body, dt, vmax, third, o[0, t], o[1, t])
+            ch = sensed[k, n_in, t]
+            sh = sensed[k, n_in + 1, t]
+            out[p, k, t, 0] = poses[k, t, 0] + v * dt * ch - poses[k, t + 1, 0]
+            out[p, k, t, 1] = poses[k, t, 1] + v * dt * sh - poses[k, t + 1, 1]
+            dh = poses[k, t, 2] + turn - poses[k, t + 1, 2]
             dh -= two_pi * math.floor(dh / two_pi + 0.5)
             out[p, k, t, 2] = heading_scale * dh

@@ -245,6 +245,10 @@ class Output:
                 _link_tree(self.path, tmp)
             os.rename(tmp, w)
             self._staged.remove(tmp)
+        else:  # a killed run may have left a half-written file's temporary: it is not part of any result
+            from .io import remove_stale_temporaries
+
+            remove_stale_temporaries(w)
         return w
 
     def commit(self, staged: Path) -> None:

@@ -43,6 +43,7 @@ import numpy as np
 from numba import njit, prange
 
 from .controller import is_lagged, n_params
+from .fastmath import atan, sincos
 from .kernels import CAR_BODY, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _lag, _unpack
 from .rollout import HEADING_SCALE, _kernel_spec, onestep_residuals_reference, rollout_reference
 from .worlds.base import Scene, World
@@ -150,7 +151,7 @@ def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_ta
             for i in range(n_in):
                 tnxt[j, row + i] += cur[i]
             tnxt[j, boff + j] += 1.0
-            nxt[j] = TWO_OVER_PI * math.atan(s)
+            nxt[j] = TWO_OVER_PI * atan(s)
             f = TWO_OVER_PI / (1.0 + s * s)
             for n in range(n_tan):
                 tnxt[j, n] *= f
@@ -209,7 +210,7 @@ def _scratch(layers, n_pairs, n_tan):
     return np.empty((n_pairs, 2, width, n_tan)), np.zeros((n_pairs, 5, n_tan)), np.empty((n_pairs, width, 3))
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def rollout_jacobian_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps,
                             out, jac, lag_off=-1):
     """:func:`robotom.kernels.rollout_kernel` (``out`` the same poses, bit for bit) and
@@ -244,8 +245,7 @@ def rollout_jacobian_kernel(params, layers, lights, traps, starts, body, body_p,
         m0 = 0.0
         m1 = 0.0
         for t in range(steps):
-            ch = math.cos(h)
-            sh = math.sin(h)
+            sh, ch = sincos(h)
             _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a, part)
             o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan, True)
             if lag_off >= 0:
@@ -276,7 +276,7 @@ def rollout_jacobian_kernel(params, layers, lights, traps, starts, body, body_p,
             out[p, k, t + 1, 2] = h
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p, n_trap, heading_scale,
                             out, jac, lag_off=-1):
     """:func:`robotom.kernels.onestep_kernel` (``out`` the same residuals, bit for bit) and
@@ -311,8 +311,7 @@ def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, 
             x = poses[k, t, 0]
             y = poses[k, t, 1]
             h = poses[k, t, 2]
-            ch = math.cos(h)
-            sh = math.sin(h)
+            sh, ch = sincos(h)
             _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a, part)
             o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan, False)
             if lag_off >= 0:

@@ -17,7 +17,7 @@ have local minima where the ES strategies stall, so each fresh start (and
 each restart) fits the output error over a horizon that grows with the
 estimation phases it has done, from a tenth of the path in its first to
 all of it from its fourth on (:data:`HORIZON_STAGES`). Each island is a race
-of ``oe_starts`` random starts, halved after every stage (successive
+of ``oe_starts`` random starts, halved after every phase (successive
 halving: 32, 16, 8, 4, 2, then the best one), since which start reaches the
 global optimum shows only as the horizon grows; the best start of the race
 is the island's model meanwhile. (A warm start from ``lm``'s
