@@ -33,6 +33,30 @@ def test_lm_never_increases_the_cost_and_tolerates_nan():
     assert np.isfinite(costs[-1])
 
 
+def test_a_singular_or_overflowing_system_rejects_the_step_and_the_other_rows_go_on():
+    # Three rows fitted side by side. Row 0's Jacobian says its second parameter
+    # does nothing (with no ridge its normal equations are singular); row 1's
+    # overflows when squared (an unstable model's exact tangents grow without
+    # bound along a long free run); row 2's is right. No error: the bad rows
+    # keep their parameters and their damping grows, and row 2 is fitted.
+    def residuals(p):
+        return np.stack([p[:, 0] - 1.0, 3.0 * (p[:, 0] - 2.0) + p[:, 1]], axis=1)
+
+    def jacobian(p):
+        jac = np.zeros((p.shape[0], 2, 2))
+        jac[:, 0, 0], jac[:, 1, 0], jac[:, 1, 1] = 1.0, 3.0, 1.0
+        jac[0, :, 1] = 0.0
+        jac[1] = 1e200
+        return residuals(p), jac
+
+    start = np.zeros((3, 2))
+    p, damping, cost = lm_iterate(start, np.full(3, 1e-3), residuals, 20, LMConfig(ridge=0.0), jacobian_fn=jacobian)
+    np.testing.assert_array_equal(p[:2], start[:2])
+    assert np.all(damping[:2] > 1e-3)
+    np.testing.assert_allclose(p[2], [1.0, 3.0], atol=1e-8)
+    assert cost[2] < 1e-16
+
+
 def test_lm_on_one_step_residuals_recovers_a_network_actor():
     # The observer's problem in miniature: a car network's trajectories on
     # six lights; LM from random starts fits its one-step residuals, and the

@@ -223,6 +223,7 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
         st = np.empty((9, B))  # x, y, h, cos h, sin h, light x, y, trap x, y
         m = np.zeros((2, B))  # lagged outputs
         buf = np.empty((2, width, B))
+        path = np.empty((steps + 1, 3, B))  # the block's paths, written lane by lane, copied out at the end
         for i in range(B):
             p, k = _pair(lo + min(i, n - 1), n_k)
             for j in range(n_w):
@@ -234,11 +235,10 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
             st[6, i] = lights[k, 1]
             st[7, i] = traps[k, 0]
             st[8, i] = traps[k, 1]
-        for i in range(n):
-            p, k = _pair(lo + i, n_k)
-            out[p, k, 0, 0] = st[0, i]
-            out[p, k, 0, 1] = st[1, i]
-            out[p, k, 0, 2] = st[2, i]
+        for i in range(B):
+            path[0, 0, i] = st[0, i]
+            path[0, 1, i] = st[1, i]
+            path[0, 2, i] = st[2, i]
         inp = buf[0]
         for t in range(steps):
             for i in range(B):  # sensors (:func:`_sense`)
@@ -301,11 +301,15 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
                     st[0, i] += v * dt * st[3, i]
                     st[1, i] += v * dt * st[4, i]
                     st[2, i] += turn
-            for i in range(n):
-                p, k = _pair(lo + i, n_k)
-                out[p, k, t + 1, 0] = st[0, i]
-                out[p, k, t + 1, 1] = st[1, i]
-                out[p, k, t + 1, 2] = st[2, i]
+            for c in range(3):
+                for i in range(B):
+                    path[t + 1, c, i] = st[c, i]
+        for i in range(n):
+            p, k = _pair(lo + i, n_k)
+            for t in range(steps + 1):
+                out[p, k, t, 0] = path[t, 0, i]
+                out[p, k, t, 1] = path[t, 1, i]
+                out[p, k, t, 2] = path[t, 2, i]
 
 
 @njit(cache=True, parallel=True)

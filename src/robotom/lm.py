@@ -73,6 +73,25 @@ def cost(residuals: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(c), c, np.inf)
 
 
+def _solve(system: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """The steps ``-system^-1 g`` ``(I, F, N)``; NaN (a rejected trial) where a system is not finite
+    or is singular, as when an exact Jacobian of an unstable model overflows."""
+    finite = np.all(np.isfinite(system), axis=(2, 3)) & np.all(np.isfinite(g), axis=2)
+    if not finite.all():
+        system = np.where(finite[..., None, None], system, np.eye(system.shape[-1]))
+        g = np.where(finite[..., None], g, 0.0)
+    try:
+        steps = -np.linalg.solve(system, g[..., None])[..., 0]
+    except np.linalg.LinAlgError:  # some system is singular: solve one by one
+        steps = np.full(g.shape, np.nan)
+        for idx in np.ndindex(*g.shape[:-1]):
+            try:
+                steps[idx] = -np.linalg.solve(system[idx], g[idx])
+            except np.linalg.LinAlgError:
+                pass
+    return np.where(finite[..., None], steps, np.nan)
+
+
 def lm_iterate(
     params: np.ndarray,
     damping: np.ndarray,
@@ -99,10 +118,12 @@ def lm_iterate(
         if jacobian_fn is not None:
             r0, jac_rn = jacobian_fn(params)  # (I, R), (I, R, N)
             ok = np.all(np.isfinite(jac_rn), axis=(1, 2)) & np.all(np.isfinite(r0), axis=1)
-            jac_rn = np.where(ok[:, None, None], jac_rn, 0.0)
-            r0 = np.where(ok[:, None], r0, 0.0)
-            a = np.matmul(jac_rn.transpose(0, 2, 1), jac_rn)
-            g = np.einsum("irn,ir->in", jac_rn, r0)
+            if not ok.all():  # (a copy of the Jacobian only when some row needs it)
+                jac_rn = np.where(ok[:, None, None], jac_rn, 0.0)
+                r0 = np.where(ok[:, None], r0, 0.0)
+            with np.errstate(over="ignore", invalid="ignore"):  # an overflow is a rejected step (_solve)
+                a = np.matmul(jac_rn.transpose(0, 2, 1), jac_rn)
+                g = np.einsum("irn,ir->in", jac_rn, r0)
         else:
             h = config.fd_step * (1.0 + np.abs(params))  # (I, N)
             probes = np.concatenate([params[:, None, :], params[:, None, :] + h[:, :, None] * eye], axis=1)
@@ -116,8 +137,9 @@ def lm_iterate(
             g = np.einsum("inr,ir->in", jac, r0)
         diag = np.einsum("inn->in", a) + config.ridge
         lam = damping[:, None] * factors[None, :]  # (I, F)
-        system = a[:, None] + lam[:, :, None, None] * (diag[:, None, :, None] * eye)
-        steps = -np.linalg.solve(system, np.broadcast_to(g[:, None, :, None], system.shape[:-1] + (1,)))[..., 0]
+        with np.errstate(over="ignore", invalid="ignore"):
+            system = a[:, None] + lam[:, :, None, None] * (diag[:, None, :, None] * eye)
+        steps = _solve(system, np.broadcast_to(g[:, None, :], system.shape[:-1]))
         trials = params[:, None, :] + steps  # (I, F, N)
         trial_cost = cost(residual_fn(trials.reshape(-1, n))).reshape(n_i, factors.size)
         best = np.argmin(trial_cost, axis=1)
