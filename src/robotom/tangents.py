@@ -44,7 +44,7 @@ from numba import njit, prange
 
 from .controller import is_lagged, n_params
 from .fastmath import atan, sincos
-from .kernels import CAR_BODY, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _lag, _unpack
+from .kernels import CAR_BODY, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _lag, _sense, _unpack
 from .rollout import HEADING_SCALE, _kernel_spec, onestep_residuals_reference, rollout_reference
 from .worlds.base import Scene, World
 
@@ -284,55 +284,118 @@ def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, 
     dheading) at step ``t`` with respect to parameter ``n``; jac (P, K, T, 3, N), in place.
 
     The model's inputs are the observed poses, constants: only its outputs
-    (and a lagged network's motor state, carried along) depend on the parameters.
+    (and a lagged network's motor state, carried along) depend on the
+    parameters. As in the one-step kernel, the inputs are sensed once per
+    scene and step for all models, and every model runs on all steps at
+    once (the steps are the SIMD lanes); each tangent is computed with the
+    operations of :func:`_forward_d` in its order.
     """
     n_p = params.shape[0]
     n_k = poses.shape[0]
     n_t = poses.shape[1] - 1
     n_tan = params.shape[1]
-    scratch, dt, vmax, third, radius, lref, tref, ca, sa = _unpack(layers, n_p * n_k, body_p, sensor_p)
-    tans, states, parts = _scratch(layers, n_p * n_k, n_tan)
+    n_in = layers[0]
+    n_layers = layers.shape[0]
+    width = 0
+    for l in range(n_layers):
+        width = max(width, layers[l])
+    dt, vmax, third = body_p[0], body_p[1], body_p[2]
+    radius, lref, tref = sensor_p[0], sensor_p[2], sensor_p[3]
+    sa, ca = sincos(sensor_p[1])
     two_pi = 2.0 * math.pi
+    sensed = np.empty((n_k, n_in + 2, n_t))  # inputs, cos h, sin h
+    for k in prange(n_k):
+        buf = np.empty(4)
+        for t in range(n_t):
+            sh, ch = sincos(poses[k, t, 2])
+            _sense(poses[k, t, 0], poses[k, t, 1], ch, sh, ca, sa, lights[k, 0], lights[k, 1], traps[k, 0],
+                   traps[k, 1], radius, lref, tref, n_trap, buf)
+            for i in range(n_in):
+                sensed[k, i, t] = buf[i]
+            sensed[k, n_in, t] = ch
+            sensed[k, n_in + 1, t] = sh
     for idx in prange(n_p * n_k):
         p = idx // n_k
         k = idx - p * n_k
         w = params[p]
-        buf_a = scratch[idx, 0]
-        buf_b = scratch[idx, 1]
-        st = states[idx]
-        part = parts[idx]
-        lx = lights[k, 0]
-        ly = lights[k, 1]
-        tx = traps[k, 0]
-        ty = traps[k, 1]
-        m0 = 0.0
-        m1 = 0.0
+        act = np.empty((2, width, n_t))  # a layer's inputs and outputs, over the steps
+        tan = np.empty((2, width, n_tan, n_t))  # and their tangents
+        off = 0
+        cur = 0
+        for l in range(n_layers - 1):
+            n_a = layers[l]
+            n_out = layers[l + 1]
+            boff = off + n_a * n_out
+            a = sensed[k] if l == 0 else act[cur]
+            z = act[0] if l == 0 else act[1 - cur]
+            ta = tan[cur]
+            tz = tan[0] if l == 0 else tan[1 - cur]
+            for j in range(n_out):
+                row = off + j * n_a
+                for t in range(n_t):
+                    z[j, t] = w[boff + j]
+                for q in range(n_a):
+                    wq = w[row + q]
+                    for t in range(n_t):
+                        z[j, t] += wq * a[q, t]
+                for n in range(n_tan):
+                    for t in range(n_t):
+                        tz[j, n, t] = 0.0
+                if l > 0:
+                    for q in range(n_a):
+                        wq = w[row + q]
+                        for n in range(n_tan):
+                            for t in range(n_t):
+                                tz[j, n, t] += wq * ta[q, n, t]
+                for q in range(n_a):
+                    for t in range(n_t):
+                        tz[j, row + q, t] += a[q, t]
+                for t in range(n_t):
+                    tz[j, boff + j, t] += 1.0
+                for t in range(n_t):
+                    s = z[j, t]
+                    z[j, t] = TWO_OVER_PI * atan(s)
+                    f = TWO_OVER_PI / (1.0 + s * s)
+                    for n in range(n_tan):
+                        tz[j, n, t] *= f
+            off = boff + n_out
+            cur = 0 if l == 0 else 1 - cur
+        o = act[cur]
+        to = tan[cur]
+        if lag_off >= 0:  # the motor state and its tangents, carried along the steps (:func:`_lagged_d`)
+            a0 = _lag(w, lag_off, 0)
+            a1 = _lag(w, lag_off, 1)
+            s0 = _lag_slope(w, lag_off, 0)
+            s1 = _lag_slope(w, lag_off, 1)
+            st = np.zeros((2, n_tan))
+            m0 = 0.0
+            m1 = 0.0
+            for t in range(n_t):
+                for n in range(n_tan):
+                    st[0, n] = a0 * st[0, n] + (1.0 - a0) * to[0, n, t]
+                    st[1, n] = a1 * st[1, n] + (1.0 - a1) * to[1, n, t]
+                st[0, lag_off] += (m0 - o[0, t]) * s0
+                st[1, lag_off + 1] += (m1 - o[1, t]) * s1
+                m0 = a0 * m0 + (1.0 - a0) * o[0, t]
+                m1 = a1 * m1 + (1.0 - a1) * o[1, t]
+                o[0, t] = m0
+                o[1, t] = m1
+                for n in range(n_tan):
+                    to[0, n, t] = st[0, n]
+                    to[1, n, t] = st[1, n]
         for t in range(n_t):
-            x = poses[k, t, 0]
-            y = poses[k, t, 1]
-            h = poses[k, t, 2]
-            sh, ch = sincos(h)
-            _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a, part)
-            o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan, False)
-            if lag_off >= 0:
-                m0, m1 = _lagged_d(w, lag_off, o, to, m0, m1, st, n_tan)
-                v, turn = _body_step(body, dt, vmax, third, m0, m1)
-                cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, m0, m1)
-                t0 = st[3]
-                t1 = st[4]
-            else:
-                v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
-                cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, o[0], o[1])
-                t0 = to[0]
-                t1 = to[1]
+            v, turn = _body_step(body, dt, vmax, third, o[0, t], o[1, t])
+            cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, o[0, t], o[1, t])
+            ch = sensed[k, n_in, t]
+            sh = sensed[k, n_in + 1, t]
             for n in range(n_tan):
-                dv = cv0 * t0[n] + cv1 * t1[n]
+                dv = cv0 * to[0, n, t] + cv1 * to[1, n, t]
                 jac[p, k, t, 0, n] = dt * dv * ch
                 jac[p, k, t, 1, n] = dt * dv * sh
-                jac[p, k, t, 2, n] = heading_scale * (ct0 * t0[n] + ct1 * t1[n])
-            out[p, k, t, 0] = x + v * dt * ch - poses[k, t + 1, 0]
-            out[p, k, t, 1] = y + v * dt * sh - poses[k, t + 1, 1]
-            dh = h + turn - poses[k, t + 1, 2]
+                jac[p, k, t, 2, n] = heading_scale * (ct0 * to[0, n, t] + ct1 * to[1, n, t])
+            out[p, k, t, 0] = poses[k, t, 0] + v * dt * ch - poses[k, t + 1, 0]
+            out[p, k, t, 1] = poses[k, t, 1] + v * dt * sh - poses[k, t + 1, 1]
+            dh = poses[k, t, 2] + turn - poses[k, t + 1, 2]
             dh -= two_pi * math.floor(dh / two_pi + 0.5)
             out[p, k, t, 2] = heading_scale * dh
 
