@@ -168,17 +168,65 @@ def _body_step(body, dt, vmax, third, o0, o1):
 
 
 @njit(cache=True, inline="always")
-def _unpack(layers, n_pairs, body_p, sensor_p):
-    """What both kernels read before the loop: scratch buffers, body and sensor parameters."""
+def _width(layers):
+    """The widest layer of a network (its buffers' size)."""
     width = 0
     for l in range(layers.shape[0]):
         width = max(width, layers[l])
-    scratch = np.empty((n_pairs, 2, width))
-    angle = sensor_p[1]
-    # dt, max speed, third (car: max steering, rad; e-puck: axle, cm),
-    # sensor radius, light and trap references, cos and sin of the sensor angle
-    sa, ca = sincos(angle)
-    return scratch, body_p[0], body_p[1], body_p[2], sensor_p[0], sensor_p[2], sensor_p[3], ca, sa
+    return width
+
+
+@njit(cache=True, inline="always")
+def _constants(body_p, sensor_p):
+    """What every kernel reads before its loop: dt, max speed, third (car: max steering,
+    rad; e-puck: axle, cm), sensor radius, light and trap references, and the cosine and
+    sine of the sensor angle."""
+    sa, ca = sincos(sensor_p[1])
+    return body_p[0], body_p[1], body_p[2], sensor_p[0], sensor_p[2], sensor_p[3], ca, sa
+
+
+@njit(cache=True, inline="always")
+def _unpack(layers, n_pairs, body_p, sensor_p):
+    """Per-pair scratch buffers for the network, and :func:`_constants`."""
+    scratch = np.empty((n_pairs, 2, _width(layers)))
+    dt, vmax, third, radius, lref, tref, ca, sa = _constants(body_p, sensor_p)
+    return scratch, dt, vmax, third, radius, lref, tref, ca, sa
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def observed_inputs(layers, poses, lights, traps, sensor_p, n_trap):
+    """``(K, n_in + 2, T)``: what a model senses at every observed pose but the last, and the
+    heading's cosine and sine there. It does not depend on the model, so the one-step kernels
+    compute it once for all of them."""
+    n_k = poses.shape[0]
+    n_t = poses.shape[1] - 1
+    n_in = layers[0]
+    radius, lref, tref = sensor_p[0], sensor_p[2], sensor_p[3]
+    sa, ca = sincos(sensor_p[1])
+    sensed = np.empty((n_k, n_in + 2, n_t))
+    for k in prange(n_k):
+        buf = np.empty(4)
+        for t in range(n_t):
+            sh, ch = sincos(poses[k, t, 2])
+            _sense(poses[k, t, 0], poses[k, t, 1], ch, sh, ca, sa, lights[k, 0], lights[k, 1], traps[k, 0],
+                   traps[k, 1], radius, lref, tref, n_trap, buf)
+            for i in range(n_in):
+                sensed[k, i, t] = buf[i]
+            sensed[k, n_in, t] = ch
+            sensed[k, n_in + 1, t] = sh
+    return sensed
+
+
+@njit(cache=True, inline="always")
+def _residual(out, p, k, t, poses, v, turn, dt, ch, sh, heading_scale):
+    """``out[p, k, t]``: the model's next pose from observed pose ``t`` minus the observed one,
+    ``(dx, dy, heading_scale * dheading)``, the heading's difference wrapped to [-pi, pi)."""
+    two_pi = 2.0 * math.pi
+    out[p, k, t, 0] = poses[k, t, 0] + v * dt * ch - poses[k, t + 1, 0]
+    out[p, k, t, 1] = poses[k, t, 1] + v * dt * sh - poses[k, t + 1, 1]
+    dh = poses[k, t, 2] + turn - poses[k, t + 1, 2]
+    dh -= two_pi * math.floor(dh / two_pi + 0.5)
+    out[p, k, t, 2] = heading_scale * dh
 
 
 @njit(cache=True, inline="always")
@@ -186,6 +234,17 @@ def _pair(q, n_k):
     """Controller and scene of pair ``q`` (scenes vary fastest)."""
     p = q // n_k
     return p, q - p * n_k
+
+
+@njit(cache=True, inline="always")
+def _advance_lanes(body, st, o, dt, vmax, third):
+    """The Euler step of every lane of a block: pose ``st[0:3]`` by :func:`_body_step` under
+    outputs ``o``, along the heading's cosine and sine ``st[3:5]``."""
+    for i in range(st.shape[1]):
+        v, turn = _body_step(body, dt, vmax, third, o[0, i], o[1, i])
+        st[0, i] += v * dt * st[3, i]
+        st[1, i] += v * dt * st[4, i]
+        st[2, i] += turn
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -209,12 +268,8 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
     n_w = params.shape[1]
     n_pairs = n_p * n_k
     n_layers = layers.shape[0]
-    width = 0
-    for l in range(n_layers):
-        width = max(width, layers[l])
-    dt, vmax, third = body_p[0], body_p[1], body_p[2]
-    radius, lref, tref = sensor_p[0], sensor_p[2], sensor_p[3]
-    sa, ca = sincos(sensor_p[1])
+    width = _width(layers)
+    dt, vmax, third, radius, lref, tref, ca, sa = _constants(body_p, sensor_p)
     B = BLOCK
     for blk in prange((n_pairs + B - 1) // B):
         lo = blk * B
@@ -283,24 +338,13 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
                     m[0, i] = a0 * m[0, i] + (1.0 - a0) * o[0, i]
                     m[1, i] = a1 * m[1, i] + (1.0 - a1) * o[1, i]
                 o = m
+            # one loop per body code, so that the body's branch is not inside the lanes' loop
             if body == CAR_BODY:
-                for i in range(B):
-                    v, turn = _body_step(CAR_BODY, dt, vmax, third, o[0, i], o[1, i])
-                    st[0, i] += v * dt * st[3, i]
-                    st[1, i] += v * dt * st[4, i]
-                    st[2, i] += turn
+                _advance_lanes(CAR_BODY, st, o, dt, vmax, third)
             elif body == EPUCK_BODY:
-                for i in range(B):
-                    v, turn = _body_step(EPUCK_BODY, dt, vmax, third, o[0, i], o[1, i])
-                    st[0, i] += v * dt * st[3, i]
-                    st[1, i] += v * dt * st[4, i]
-                    st[2, i] += turn
+                _advance_lanes(EPUCK_BODY, st, o, dt, vmax, third)
             else:  # an unknown body: NaN
-                for i in range(B):
-                    v, turn = _body_step(body, dt, vmax, third, o[0, i], o[1, i])
-                    st[0, i] += v * dt * st[3, i]
-                    st[1, i] += v * dt * st[4, i]
-                    st[2, i] += turn
+                _advance_lanes(body, st, o, dt, vmax, third)
             for c in range(3):
                 for i in range(B):
                     path[t + 1, c, i] = st[c, i]
@@ -367,26 +411,9 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
     n_t = poses.shape[1] - 1
     n_in = layers[0]
     n_layers = layers.shape[0]
-    width = 0
-    for l in range(n_layers):
-        width = max(width, layers[l])
+    width = _width(layers)
     dt, vmax, third = body_p[0], body_p[1], body_p[2]
-    radius, lref, tref = sensor_p[0], sensor_p[2], sensor_p[3]
-    sa, ca = sincos(sensor_p[1])
-    two_pi = 2.0 * math.pi
-    # What the model senses at an observed pose does not depend on the model: the
-    # inputs, and the heading's cosine and sine, once per scene and step for all P.
-    sensed = np.empty((n_k, n_in + 2, n_t))
-    for k in prange(n_k):
-        buf = np.empty(4)
-        for t in range(n_t):
-            sh, ch = sincos(poses[k, t, 2])
-            _sense(poses[k, t, 0], poses[k, t, 1], ch, sh, ca, sa, lights[k, 0], lights[k, 1], traps[k, 0],
-                   traps[k, 1], radius, lref, tref, n_trap, buf)
-            for i in range(n_in):
-                sensed[k, i, t] = buf[i]
-            sensed[k, n_in, t] = ch
-            sensed[k, n_in + 1, t] = sh
+    sensed = observed_inputs(layers, poses, lights, traps, sensor_p, n_trap)  # once for all P models
     scratch = np.empty((n_p * n_k, 2, width, n_t))
     for idx in prange(n_p * n_k):
         p, k = _pair(idx, n_k)
@@ -426,10 +453,4 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
                 o[1, t] = m1
         for t in range(n_t):
             v, turn = _body_step(body, dt, vmax, third, o[0, t], o[1, t])
-            ch = sensed[k, n_in, t]
-            sh = sensed[k, n_in + 1, t]
-            out[p, k, t, 0] = poses[k, t, 0] + v * dt * ch - poses[k, t + 1, 0]
-            out[p, k, t, 1] = poses[k, t, 1] + v * dt * sh - poses[k, t + 1, 1]
-            dh = poses[k, t, 2] + turn - poses[k, t + 1, 2]
-            dh -= two_pi * math.floor(dh / two_pi + 0.5)
-            out[p, k, t, 2] = heading_scale * dh
+            _residual(out, p, k, t, poses, v, turn, dt, sensed[k, n_in, t], sensed[k, n_in + 1, t], heading_scale)

@@ -44,7 +44,8 @@ from numba import njit, prange
 
 from .controller import is_lagged, n_params
 from .fastmath import atan, sincos
-from .kernels import CAR_BODY, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _lag, _sense, _unpack
+from .kernels import (CAR_BODY, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _lag, _residual, _unpack, _width,
+                      observed_inputs)
 from .rollout import HEADING_SCALE, _kernel_spec, onestep_residuals_reference, rollout_reference
 from .worlds.base import Scene, World
 
@@ -204,9 +205,7 @@ def _body_d(body, dt, vmax, third, o0, o1):
 def _scratch(layers, n_pairs, n_tan):
     """Per-pair tangent buffers: the network's two layer buffers, the pose and motor states',
     the sensor partials (the kernels' scalar scratch comes from :func:`robotom.kernels._unpack`)."""
-    width = 0
-    for l in range(layers.shape[0]):
-        width = max(width, layers[l])
+    width = _width(layers)
     return np.empty((n_pairs, 2, width, n_tan)), np.zeros((n_pairs, 5, n_tan)), np.empty((n_pairs, width, 3))
 
 
@@ -296,24 +295,9 @@ def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, 
     n_tan = params.shape[1]
     n_in = layers[0]
     n_layers = layers.shape[0]
-    width = 0
-    for l in range(n_layers):
-        width = max(width, layers[l])
+    width = _width(layers)
     dt, vmax, third = body_p[0], body_p[1], body_p[2]
-    radius, lref, tref = sensor_p[0], sensor_p[2], sensor_p[3]
-    sa, ca = sincos(sensor_p[1])
-    two_pi = 2.0 * math.pi
-    sensed = np.empty((n_k, n_in + 2, n_t))  # inputs, cos h, sin h
-    for k in prange(n_k):
-        buf = np.empty(4)
-        for t in range(n_t):
-            sh, ch = sincos(poses[k, t, 2])
-            _sense(poses[k, t, 0], poses[k, t, 1], ch, sh, ca, sa, lights[k, 0], lights[k, 1], traps[k, 0],
-                   traps[k, 1], radius, lref, tref, n_trap, buf)
-            for i in range(n_in):
-                sensed[k, i, t] = buf[i]
-            sensed[k, n_in, t] = ch
-            sensed[k, n_in + 1, t] = sh
+    sensed = observed_inputs(layers, poses, lights, traps, sensor_p, n_trap)  # inputs, cos h, sin h
     for idx in prange(n_p * n_k):
         p = idx // n_k
         k = idx - p * n_k
@@ -393,11 +377,7 @@ def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, 
                 jac[p, k, t, 0, n] = dt * dv * ch
                 jac[p, k, t, 1, n] = dt * dv * sh
                 jac[p, k, t, 2, n] = heading_scale * (ct0 * to[0, n, t] + ct1 * to[1, n, t])
-            out[p, k, t, 0] = poses[k, t, 0] + v * dt * ch - poses[k, t + 1, 0]
-            out[p, k, t, 1] = poses[k, t, 1] + v * dt * sh - poses[k, t + 1, 1]
-            dh = poses[k, t, 2] + turn - poses[k, t + 1, 2]
-            dh -= two_pi * math.floor(dh / two_pi + 0.5)
-            out[p, k, t, 2] = heading_scale * dh
+            _residual(out, p, k, t, poses, v, turn, dt, ch, sh, heading_scale)
 
 
 def _args(world: World, params: np.ndarray, layers: Sequence[int]):
