@@ -47,6 +47,14 @@ from .lm import LMIsland, LMStrategy, exact_jacobians, iterate, random_starts
 HORIZON_STAGES = (0.1, 0.25, 0.5, 1.0)
 
 
+def _targets(bank: Bank, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """The track's positions over steps ``1..horizon`` (0 where not reported) and the mask of
+    reported frames, shaped to multiply residuals ``(P, K, horizon, 2)``."""
+    obs = bank.traj[:, 1 : horizon + 1, :2]
+    seen = seen_frames(obs)
+    return np.where(seen[..., None], obs, 0.0), seen[None, ..., None].astype(np.float64)
+
+
 def output_residual_fn(problem: Problem, bank: Bank, horizon: int) -> Callable[[np.ndarray], np.ndarray]:
     """Residuals ``(P, R)``: free-running positions minus the track's, over steps ``1..horizon``.
 
@@ -54,10 +62,7 @@ def output_residual_fn(problem: Problem, bank: Bank, horizon: int) -> Callable[[
     blows up gives NaN (its cost is then infinite).
     """
     world, layers = problem.world, problem.layers
-    obs = bank.traj[:, 1 : horizon + 1, :2]
-    seen = seen_frames(obs)
-    target = np.where(seen[..., None], obs, 0.0)
-    mask = seen[None, ..., None].astype(np.float64)
+    target, mask = _targets(bank, horizon)
 
     def residuals(params: np.ndarray) -> np.ndarray:
         pred = rollout(world, params, layers, bank.scene, horizon)[:, :, 1:, :2]
@@ -72,10 +77,7 @@ def output_jacobian_fn(problem: Problem, bank: Bank, horizon: int) -> JacobianFn
     if not exact_jacobians(problem):
         return None
     world, layers = problem.world, problem.layers
-    obs = bank.traj[:, 1 : horizon + 1, :2]
-    seen = seen_frames(obs)
-    target = np.where(seen[..., None], obs, 0.0)
-    mask = seen[None, ..., None].astype(np.float64)
+    target, mask = _targets(bank, horizon)
 
     def jacobian(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         got = rollout_jacobian(world, params, layers, bank.scene, horizon)
