@@ -10,8 +10,8 @@ branches, so a loop over candidates that uses them runs on SIMD lanes
 (compiled with ``error_model="numpy"``: under Python's error model a
 division checks for zero and raises, a branch that stops vectorisation).
 
-Accuracy, stated and tested (``tests/test_fastmath.py``, against the
-C library over dense grids and special values):
+Accuracy, stated and tested (``tests/test_fastmath.py``, against NumPy's
+functions in extended precision over dense grids, and at special values):
 
 - :func:`atan`: relative error at most 6e-16 (measured 5.1e-16, just
   above tan(pi/8), where pi/4 + atan(z) cancels; under three units in the

@@ -6,8 +6,9 @@ parallel (``prange``); :func:`onestep_kernel`
 puts every controller at every observed pose for one step (teacher-forced
 residuals). Both repeat, inline, the reference physics of
 :mod:`robotom.worlds`: the sensor model of
-:class:`~robotom.worlds.base.SensorConfig` (:func:`_sense`), the network of
-:mod:`robotom.controller` (:func:`_forward`) and the body's step
+:class:`~robotom.worlds.base.SensorConfig` (:func:`_sensor`), the network of
+:func:`robotom.controller.forward` (Section 3: weighted sums, one bias per
+neuron, arctan) and the body's step
 (:func:`_body_step`, written once for both kernels, so that a controller's
 one-step prediction from a pose of its own rollout is that rollout's next
 pose bit for bit). Scratch buffers are allocated once per call, never inside
@@ -21,7 +22,7 @@ networks"): then ``lag_off`` is the index in each parameter row where its
 two lag parameters start (``-1``: none), and each output moves
 ``1 - a`` of the way from its last value to the network's command per
 step, from 0, with ``a`` the parameter folded into ``[0, LAG_MAX]``
-(:func:`_lagged`). The lag is the models' only state.
+(:func:`_fold`). The lag is the models' only state.
 
 Bodies are named by integer codes, :data:`CAR_BODY` = 0 and
 :data:`EPUCK_BODY` = 1 (:data:`BODIES` maps every known code to its name;
@@ -91,29 +92,6 @@ def _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf
         buf[3] = _sensor(x, y, rux, ruy, tx, ty, radius, tref)
 
 
-@njit(cache=True, inline="always")
-def _forward(params, layers, buf_a, buf_b):
-    """Network on the inputs in ``buf_a``; returns the buffer holding the outputs."""
-    off = 0
-    cur = buf_a
-    nxt = buf_b
-    for l in range(layers.shape[0] - 1):
-        n_in = layers[l]
-        n_out = layers[l + 1]
-        boff = off + n_in * n_out
-        for j in range(n_out):
-            s = params[boff + j]
-            row = off + j * n_in
-            for i in range(n_in):
-                s += params[row + i] * cur[i]
-            nxt[j] = TWO_OVER_PI * atan(s)
-        off = boff + n_out
-        tmp = cur
-        cur = nxt
-        nxt = tmp
-    return cur
-
-
 #: the largest motor lag a lagged network can have (a lag of 1 would never move)
 LAG_MAX = 0.99
 
@@ -130,14 +108,6 @@ def _fold(value):
 def _lag(w, lag_off, j):
     """Lag ``j`` of the parameter row ``w`` (:func:`_fold`)."""
     return _fold(w[lag_off + j])
-
-
-@njit(cache=True, inline="always")
-def _lagged(w, lag_off, o, m0, m1):
-    """The outputs after the lag: ``m <- a m + (1 - a) o`` for both outputs (``m`` from 0)."""
-    a0 = _lag(w, lag_off, 0)
-    a1 = _lag(w, lag_off, 1)
-    return a0 * m0 + (1.0 - a0) * o[0], a1 * m1 + (1.0 - a1) * o[1]
 
 
 @njit(cache=True, inline="always")
@@ -313,7 +283,7 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
                     inp[3, i] = _sensor(x, y, rux, ruy, st[7, i], st[8, i], radius, tref)
             off = 0
             cur = 0
-            for l in range(n_layers - 1):  # the network (:func:`_forward`), neuron by neuron
+            for l in range(n_layers - 1):  # the network (robotom.controller.forward), neuron by neuron
                 n_in = layers[l]
                 n_out = layers[l + 1]
                 boff = off + n_in * n_out
@@ -418,7 +388,7 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
     for idx in prange(n_p * n_k):
         p, k = _pair(idx, n_k)
         w = params[p]
-        # the network on every step at once (:func:`_forward`; steps are the SIMD lanes)
+        # the network on every step at once (the steps are the SIMD lanes)
         off = 0
         cur = 0
         for l in range(n_layers - 1):
@@ -441,7 +411,7 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
             off = boff + n_out
             cur = 0 if l == 0 else 1 - cur
         o = scratch[idx, cur]
-        if lag_off >= 0:  # the motor state, carried along the observed poses (:func:`_lagged`)
+        if lag_off >= 0:  # the motor state, carried along the observed poses (m <- a m + (1 - a) o)
             a0 = _fold(w[lag_off])
             a1 = _fold(w[lag_off + 1])
             m0 = 0.0

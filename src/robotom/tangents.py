@@ -108,11 +108,11 @@ def _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, b
 
 
 @njit(cache=True, inline="always")
-def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_tan, from_state):
-    """:func:`robotom.kernels._forward` with tangents; returns ``(outputs, their tangents)``.
+def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_tan):
+    """The network (:func:`robotom.controller.forward`) with tangents; returns ``(outputs, their tangents)``.
 
-    The inputs' tangents are ``part[i] . (dx, dy, dh)`` (``state_tan`` rows 0-2)
-    when ``from_state``; otherwise the inputs are constants (observed poses).
+    The inputs' tangents are ``part[i] . (dx, dy, dh)`` (``state_tan`` rows 0-2): a free
+    run's inputs depend on the parameters through the pose.
     """
     off = 0
     cur = buf_a
@@ -129,19 +129,15 @@ def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_ta
             for i in range(n_in):
                 s += params[row + i] * cur[i]
             if l == 0:
-                if from_state:
-                    cx = 0.0
-                    cy = 0.0
-                    chh = 0.0
-                    for i in range(n_in):
-                        cx += params[row + i] * part[i, 0]
-                        cy += params[row + i] * part[i, 1]
-                        chh += params[row + i] * part[i, 2]
-                    for n in range(n_tan):
-                        tnxt[j, n] = cx * state_tan[0, n] + cy * state_tan[1, n] + chh * state_tan[2, n]
-                else:
-                    for n in range(n_tan):
-                        tnxt[j, n] = 0.0
+                cx = 0.0
+                cy = 0.0
+                chh = 0.0
+                for i in range(n_in):
+                    cx += params[row + i] * part[i, 0]
+                    cy += params[row + i] * part[i, 1]
+                    chh += params[row + i] * part[i, 2]
+                for n in range(n_tan):
+                    tnxt[j, n] = cx * state_tan[0, n] + cy * state_tan[1, n] + chh * state_tan[2, n]
             else:
                 for n in range(n_tan):
                     tnxt[j, n] = 0.0
@@ -177,7 +173,7 @@ def _lag_slope(w, lag_off, j):
 
 @njit(cache=True, inline="always")
 def _lagged_d(w, lag_off, o, to, m0, m1, state_tan, n_tan):
-    """:func:`robotom.kernels._lagged` with the motor states' tangents (``state_tan`` rows 3, 4)
+    """The motor lag ``m <- a m + (1 - a) o`` with the motor states' tangents (``state_tan`` rows 3, 4)
     updated in place; returns the new ``(m0, m1)``."""
     a0 = _lag(w, lag_off, 0)
     a1 = _lag(w, lag_off, 1)
@@ -246,7 +242,7 @@ def rollout_jacobian_kernel(params, layers, lights, traps, starts, body, body_p,
         for t in range(steps):
             sh, ch = sincos(h)
             _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a, part)
-            o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan, True)
+            o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan)
             if lag_off >= 0:
                 m0, m1 = _lagged_d(w, lag_off, o, to, m0, m1, st, n_tan)
                 v, turn = _body_step(body, dt, vmax, third, m0, m1)

@@ -37,11 +37,12 @@ class LMIsland:
     phases: int = 0  #: estimation phases done
 
 
-def onestep_residual_fn(problem: Problem, bank: Bank) -> Callable[[np.ndarray], np.ndarray]:
+def onestep_residual_fn(problem: Problem, bank: Bank, traj: np.ndarray | None = None) -> Callable[[np.ndarray], np.ndarray]:
     """One-step residuals ``(P, R)`` on the bank; a track that lacks poses is filled first
-    (:func:`robotom.observation.fill_track`: interpolated frames, heading from the direction of travel)."""
+    (:func:`robotom.observation.fill_track`: interpolated frames, heading from the direction of
+    travel), unless the filled track ``traj`` is given."""
     world, layers = problem.world, problem.layers
-    traj = fill_track(bank.traj)
+    traj = fill_track(bank.traj) if traj is None else traj
 
     def residuals(params: np.ndarray) -> np.ndarray:
         return onestep_residuals(world, params, layers, bank.scene, traj).reshape(params.shape[0], -1)
@@ -55,13 +56,13 @@ def exact_jacobians(problem: Problem) -> bool:
     return problem.config.lm.jacobian == "forward" and problem.world.kernel_spec() is not None
 
 
-def onestep_jacobian_fn(problem: Problem, bank: Bank) -> JacobianFn | None:
+def onestep_jacobian_fn(problem: Problem, bank: Bank, traj: np.ndarray | None = None) -> JacobianFn | None:
     """The one-step residuals of :func:`onestep_residual_fn` with their exact Jacobian ``(P, R, N)``;
-    ``None`` where :func:`exact_jacobians` says differences."""
+    ``None`` where :func:`exact_jacobians` says differences. ``traj`` as there."""
     if not exact_jacobians(problem):
         return None
     world, layers = problem.world, problem.layers
-    traj = fill_track(bank.traj)
+    traj = fill_track(bank.traj) if traj is None else traj
 
     def jacobian(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         got = onestep_jacobian(world, params, layers, bank.scene, traj)
@@ -140,9 +141,9 @@ class LMStrategy(Strategy):
         """``budget`` LM iterations of every island on the bank (no randomness inside)."""
         params = np.stack([s.weights for s in islands])
         damping = np.array([s.damping for s in islands])
-        residuals = onestep_residual_fn(problem, bank)
-        params, damping, f = iterate(problem, bank, params, damping, residuals, budget, trace,
-                                     onestep_jacobian_fn(problem, bank))
+        traj = fill_track(bank.traj)  # once, for the residuals and their Jacobian
+        params, damping, f = iterate(problem, bank, params, damping, onestep_residual_fn(problem, bank, traj), budget,
+                                     trace, onestep_jacobian_fn(problem, bank, traj))
         return [LMIsland(params[i].copy(), float(damping[i]), float(f[i]), s.phases + 1) for i, s in enumerate(islands)]
 
     def candidates(self, island: LMIsland) -> tuple[np.ndarray, np.ndarray]:
