@@ -23,7 +23,7 @@ TINY = dict(candidates=3, lights=(2,), min_seconds=0.0)
 
 
 def test_bench_gives_every_row_with_its_sizes_and_speeds():
-    rows = bench(BenchConfig(envs=("car", "epuck"), jax=False, **TINY))
+    rows = bench(BenchConfig(envs=("car", "epuck"), jax=False, engines=False, **TINY))
     assert [(r["env"], r["what"]) for r in rows] == [(e, w) for e in ("car", "epuck") for w in WHATS]
     for r in rows:
         assert r["K"] == 2 and r["robotom"] > 0 and r["numpy"] > 0 and r["jax"] is None
@@ -39,7 +39,7 @@ def test_bench_gives_every_row_with_its_sizes_and_speeds():
 
 def test_bench_command_prints_json_rows_and_refuses_bad_sizes():
     r = CliRunner().invoke(main, ["bench", "--json", "--env", "car", "--lights", "1", "--candidates", "2",
-                                  "--min-seconds", "0", "--no-jax"])
+                                  "--min-seconds", "0", "--no-jax", "--no-engines"])
     assert r.exit_code == 0, r.output
     rows = json.loads(r.stdout)
     assert {tuple(sorted(row)) for row in rows if not row["what"].startswith("jacobian")} == {
@@ -109,7 +109,7 @@ def test_bench_fills_the_jax_column_when_jax_is_installed():
     import sys
 
     r = subprocess.run([sys.executable, "-m", "robotom", "bench", "--json", "--env", "car", "--lights", "2",
-                        "--candidates", "3", "--min-seconds", "0"], capture_output=True, text=True, timeout=600)
+                        "--candidates", "3", "--min-seconds", "0", "--no-engines"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     rows = json.loads(r.stdout)
     assert [row["what"] for row in rows] == list(WHATS)

@@ -98,7 +98,8 @@ def test_the_observer_sees_the_actor_as_it_lives_and_is_judged_on_what_can_be_pr
     assert not np.array_equal(plain.eea.trajectories, other.eea.trajectories)
     again = pipeline.observe(world, actor, 0, mismatched)
     np.testing.assert_array_equal(again.eea.trajectories, other.eea.trajectories)  # seeded
-    assert json.loads(json.dumps(other.report["config"]["embodiment"])) == {"actuator_noise": 0.05, "body": [["max_speed", 32.0]]}
+    assert json.loads(json.dumps(other.report["config"]["embodiment"])) == {"actuator_noise": 0.05, "body": [["max_speed", 32.0]],
+                                                                      "engine": "fast", "engine_noise": True}
     # a report's configuration reads back with the body
     back = RunConfig.from_dict(json.loads(json.dumps(other.report["config"])))
     assert back.embodiment == mismatched.embodiment
@@ -110,7 +111,8 @@ def test_the_command_line_takes_the_actor_options_and_refuses_a_bad_body(tmp_pat
                            catch_exceptions=False)
     assert r.exit_code == 0, r.output
     report = json.loads((tmp_path / "a" / "report.json").read_text())
-    assert report["config"]["embodiment"] == {"actuator_noise": 0.02, "body": [["max_steering", 2.5]]}
+    assert report["config"]["embodiment"] == {"actuator_noise": 0.02, "body": [["max_steering", 2.5]],
+                                                 "engine": "fast", "engine_noise": True}
     assert report["config"]["exploit"]["n_candidates"] == 36 and report["exploitation"]["light_candidates"] == 36
     r = CliRunner().invoke(main, ["observe", "--env", "epuck", "--actor", "robotom.braitenberg:epuck_seeker",
                                   "--out", str(tmp_path / "b"), "--actor-body", "max_speed=3"])

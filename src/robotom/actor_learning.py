@@ -123,19 +123,26 @@ def learn_actor(
     rng: np.random.Generator,
     config: ActorConfig = ActorConfig(),
     progress: Callable[[int, int, float], None] | None = None,
+    check_world: World | None = None,
 ) -> tuple[Controller, dict]:
     """Evolve an actor that passes the reach check (see the module docstring).
+
+    The network is evolved in ``world``; the reach check runs in
+    ``check_world`` (default ``world``): the world the actor will live in,
+    an engine's for instance (:mod:`robotom.engines`), so that an accepted
+    actor reaches the light where it lives.
 
     Returns the actor and a record: attempts used, the reach check, and the
     best fitness per generation of the accepted attempt.
     """
+    check_world = world if check_world is None else check_world
     if config.attempts < 1:
         raise ValueError("attempts must be at least 1")
     best: tuple[float, Controller, ReachCheck, np.ndarray] | None = None
     attempt = 0
     for attempt in range(1, config.attempts + 1):
         ctrl, history = evolve_actor(world, rng, config, progress)
-        check = reach_check(world, ctrl, config)
+        check = reach_check(check_world, ctrl, config)
         if check.passed:  # the first attempt that passes is the actor, whatever failed ones scored
             best = (check.score(), ctrl, check, history)
             break

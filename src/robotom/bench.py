@@ -54,6 +54,7 @@ class BenchConfig:
     hidden: tuple[int, ...] = (4,)
     min_seconds: float = 0.2  #: repeat each timing until this much time is spent (at least 3 times)
     jax: bool = True  #: time the JAX twin when JAX is installed
+    engines: bool = True  #: time the installed engines (rows ``engine``)
     seed: int = 0
 
 
@@ -138,7 +139,38 @@ def bench_world(env: str, config: BenchConfig, progress: Callable[[str], None] |
             jax=(lambda: ready(jm.rollout_jacobian(params, scene))) if jm else None,
             robotom_differences=lambda: _differences(lambda q: rollout(world, q, layers, scene)[..., :2], params))
         rows.extend(_iterations(world, layers, params, scene, traj, k, t, env, progress))
+    if config.engines:
+        rows.extend(_engine_rows(world, config, progress))
     return rows
+
+
+def _engine_rows(world: World, config: BenchConfig, progress: Callable[[str], None] | None) -> list[dict[str, Any]]:
+    """One ``engine`` row per installed engine that holds ``world``: 20 networks x 8 lights."""
+    from .actor_learning import training_scene
+    from .engines import ENGINES, engine_world, require_engine
+    from .errors import RobotomError
+
+    layers, params, _ = _case(world, 20, 1, config.hidden, np.random.default_rng(config.seed))
+    scene = training_scene(world, 8)
+    out = []
+    for name, spec in ENGINES.items():
+        if world.name not in spec.worlds:
+            continue
+        try:
+            require_engine(name)
+        except RobotomError:
+            continue
+        if progress is not None:
+            progress(f"{world.name} engine {name} P=20 K=8")
+        live = engine_world(world, name)
+        work = params.shape[0] * len(scene) * world.steps
+        sides = {"robotom": lambda: rollout(world, params, layers, scene),
+                 "numpy": lambda: rollout_reference(world, params, layers, scene),
+                 "engine": lambda: rollout(live, params, layers, scene)}
+        speed = {k: work / best_time(f, 0.0 if k == "engine" else config.min_seconds) for k, f in sides.items()}
+        out.append({"env": world.name, "what": "engine", "engine_name": name, "P": params.shape[0], "K": len(scene),
+                    "T": world.steps, **speed, "jax": None, "us_per_robot_step": 1e6 / speed["engine"]})
+    return out
 
 
 def _iterations(world: World, layers: Sequence[int], params: np.ndarray, scene: Scene, traj: np.ndarray, k: int,
@@ -201,8 +233,17 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
 
     lines = ["| env | what | P | K | T | robotom | numpy | jax | robotom/numpy | robotom/jax | differences (robotom) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    engines = [r for r in rows if r["what"] == "engine"]
+    rows = [r for r in rows if r["what"] != "engine"]
     for r in rows:
         lines.append(f"| {r['env']} | {r['what']} | {r['P']} | {r['K']} | {r['T']} | {m(r['robotom'])} | {m(r['numpy'])} | "
                      f"{m(r['jax'])} | {ratio(r['robotom'], r['numpy'])} | {ratio(r['robotom'], r['jax'])} | "
                      f"{m(r.get('robotom_differences'))} |")
+    if engines:
+        lines += ["", "| env | engine | P | K | T | engine (thousands) | us per robot-step | fast kernel | numpy | fast kernel/engine | numpy/engine |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in engines:
+            lines.append(f"| {r['env']} | {r['engine_name']} | {r['P']} | {r['K']} | {r['T']} | {r['engine'] / 1e3:.1f} | "
+                         f"{r['us_per_robot_step']:.2f} | {m(r['robotom'])} | {m(r['numpy'])} | "
+                         f"{ratio(r['robotom'], r['engine'])} | {ratio(r['numpy'], r['engine'])} |")
     return "\n".join(lines)

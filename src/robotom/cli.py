@@ -32,6 +32,7 @@ from .errors import (
     stopped_by,
 )
 from .cli_options import (
+    world_choices,
     ACTOR_TIMEOUT,
     COORDINATE,
     ENV,
@@ -324,12 +325,15 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
 @click.option("--start", nargs=3, type=COORDINATE, default=(0.0, 0.0, 0.0), metavar="X Y HEADING", help="Start pose (cm, cm, rad; within 1e6). [default: 0 0 0]")
 @click.option("--steps", type=click.IntRange(min=1, max=1_000_000), default=None, help="Steps. [default: the world's]")
 @click.option("--trap", nargs=2, type=COORDINATE, default=None, metavar="X Y", help="Trap position (cm, within 1e6), felt by trap sensors.")
-def simulate(env: str, spec: str, actor_timeout: float, light: tuple[float, float], start: tuple[float, float, float], steps: int | None, trap: tuple[float, float] | None) -> None:
+@click.option("--world", "engine", type=click.Choice(world_choices()), default="fast", show_default=True, help="Where the robot lives: the fast simulator or an engine (enki: e-puck, physx: cars).")
+@click.option("--engine-noise/--no-engine-noise", default=True, show_default=True, help="The engine's own noise (Enki's wheel speeds), seeded.")
+def simulate(env: str, spec: str, actor_timeout: float, light: tuple[float, float], start: tuple[float, float, float], steps: int | None, trap: tuple[float, float] | None, engine: str, engine_noise: bool) -> None:
     """Print one trajectory as CSV: t (s), x, y (cm), heading (rad)."""
     from .actors import load_actor, observe_actor
+    from .engines import engine_world
     from .worlds import Scene
 
-    world = _world(env)
+    world = engine_world(_world(env), engine, engine_noise)
     with _actor_output_to_stderr() as csv:  # whatever the actor writes goes to standard error
         actor = load_actor(spec, world, timeout=actor_timeout)
         scene = Scene.make([light], None if trap is None else [trap], [start])
@@ -467,7 +471,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
 @click.option("--out", type=str, required=True, help="Output folder; an existing one is resumed.")
 @SCALE
 @click.option("--runs", type=click.IntRange(min=1, max=1000), default=5, show_default=True, help="Runs per world (the paper: 5).")
-@click.option("--envs", default="car,car-trap,epuck", show_default=True, help="Comma-separated worlds.")
+@click.option("--envs", default=None, help="Comma-separated worlds. [default: car,car-trap,epuck; with --world ENGINE, the worlds that engine holds]")
 @SEED
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="Parallel runs. [default: all cores]")
 @click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True, help="Local process pool, or Ray (pip install 'robotom[ray]').")
@@ -484,6 +488,11 @@ def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy
     from . import reproduce as rp
     from .progress import TerminalProgress
 
+    if envs is None:
+        from .engines import ENGINES
+
+        engine = embodiment.get("engine") or "fast"
+        envs = ",".join(ENGINES[engine].worlds) if engine in ENGINES else "car,car-trap,epuck"
     env_list = [e.strip() for e in envs.split(",") if e.strip()]
     if not env_list:
         raise click.BadParameter("no world given", param_hint="--envs")
@@ -538,6 +547,58 @@ def info(env: str, as_json: bool) -> None:
     click.echo("\n".join(flat("", d)))
 
 
+@main.command("compare-worlds")
+@ENV
+@click.option("--world", "engines", default=None, callback=choices_of(lambda: _engines()), help="Comma-separated engines to compare with the fast world. [default: every engine that holds ENV]")
+@click.option("--controllers", type=click.IntRange(min=1, max=10000), default=20, show_default=True, help="Random networks compared (weights from N(0, 1)).")
+@click.option("--lights", type=click.IntRange(min=1, max=10000), default=8, show_default=True, help="Lights, at random angles in the world's range.")
+@SEED
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def compare_worlds(env: str, engines: list[str] | None, controllers: int, lights: int, seed: int, as_json: bool) -> None:
+    """How well the fast world models the engines: per-step position gap of the same controllers under the same lights, and the fast world's body parameters fitted to the engine."""
+    from .engines import ENGINES, check_engine
+    from .engines.calibrate import Probe, agreement, calibrate
+
+    world = _world(env)
+    names = engines or [n for n, spec in ENGINES.items() if env in spec.worlds]
+    if not names:
+        _fail(f"no engine holds {env} (engines: {', '.join(f'{n} ({chr(44).join(s.worlds)})' for n, s in ENGINES.items())})")
+    probe = Probe(controllers=controllers, lights=lights, seed=seed)
+    out = {}
+    for name in names:
+        check_engine(name, env)
+        t0 = time.monotonic()
+        out[name] = {"agreement": agreement(world, name, probe), "calibration": calibrate(world, name, probe),
+                     "seconds": time.monotonic() - t0}
+    if as_json:
+        click.echo(json.dumps({"env": env, "controllers": controllers, "lights": lights, "seed": seed,
+                               "steps": world.steps, "engines": out}, indent=1))
+        return
+    for name, d in out.items():
+        a, c = d["agreement"], d["calibration"]
+        click.echo(f"{env} in {name} against robotom's fast {env}: {controllers} random networks x {lights} lights, "
+                   f"{world.steps} steps (paths {a['path_extent_cm']:.1f} cm across on average)")
+        click.echo(f"  {'per-step position gap (cm)':<32}{'mean':>8}{'median':>8}{'p90':>8}{'max':>8}{'at the end':>12}")
+        for label in ("noise_off", "noise_on") if ENGINES[name].noisy else ("noise_off",):
+            g = a[label]
+            click.echo(f"  {'free running, ' + label.replace('_', ' '):<32}{g['mean_cm']:8.3f}{g['median_cm']:8.3f}"
+                       f"{g['p90_cm']:8.3f}{g['max_cm']:8.3f}{g['final_mean_cm']:12.3f}")
+        if not ENGINES[name].noisy:
+            click.echo(f"  ({name} draws nothing at random: no noise of its own)")
+        o = a["onestep"]
+        click.echo(f"  {'one step from the engine pose':<32}{o['mean_cm']:8.3f}{'':>8}{'':>8}{o['max_cm']:8.3f}")
+        fitted = ", ".join(f"{k} {c['default'][k]:g} -> {c['fitted'][k]:.4g}" for k in c["parameters"])
+        click.echo(f"  calibration (fast world's body fitted to {c['transitions']} engine steps): {fitted}; "
+                   f"one-step RMS {c['rms_onestep_default']:.4f} -> {c['rms_onestep_fitted']:.4f} cm")
+        click.echo(f"  ({d['seconds']:.1f} s)")
+
+
+def _engines() -> tuple[str, ...]:
+    from .engines import ENGINES
+
+    return tuple(ENGINES)
+
+
 def _kernel_worlds() -> tuple[str, ...]:
     from .worlds import WORLDS, make_world
 
@@ -551,7 +612,8 @@ def _kernel_worlds() -> tuple[str, ...]:
 @click.option("--candidates", type=click.IntRange(min=1, max=100000), default=40, show_default=True, help="Candidates timed side by side.")
 @click.option("--min-seconds", type=FiniteFloat(min=0), default=0.2, show_default=True, help="Repeat each timing at least this long (the best counts).")
 @click.option("--no-jax", is_flag=True, help="Leave out JAX even when it is installed.")
-def bench(as_json: bool, envs: list[str] | None, lights: str, candidates: int, min_seconds: float, no_jax: bool) -> None:
+@click.option("--no-engines", is_flag=True, help="Leave out the engines (Enki, PhysX) even when they are installed.")
+def bench(as_json: bool, envs: list[str] | None, lights: str, candidates: int, min_seconds: float, no_jax: bool, no_engines: bool) -> None:
     """Time the observer's inner loops against the NumPy reference and JAX, in candidate-steps per second."""
     from . import bench as b
     from .jaxmodel import jax_available
@@ -563,7 +625,7 @@ def bench(as_json: bool, envs: list[str] | None, lights: str, candidates: int, m
     if not ks or any(k < 1 or k > 10000 for k in ks):
         _fail(f"--lights wants comma-separated whole numbers from 1 to 10000, not {lights!r}")
     config = b.BenchConfig(envs=tuple(envs) if envs else b.BenchConfig.envs, candidates=candidates, lights=ks,
-                           min_seconds=min_seconds, jax=not no_jax)
+                           min_seconds=min_seconds, jax=not no_jax, engines=not no_engines)
     if not as_json and config.jax and not jax_available():
         click.echo("JAX is not installed (pip install 'robotom[jax]'): its column stays empty", err=True)
     rows = b.bench(config, progress=lambda msg: click.echo(f"timing {msg}", err=True) if not as_json else None)
@@ -571,7 +633,8 @@ def bench(as_json: bool, envs: list[str] | None, lights: str, candidates: int, m
         click.echo(json.dumps(rows, indent=1))
     else:
         click.echo(b.format_table(rows))
-        click.echo("\nmillions of candidate-steps per second, best of repeated timings on every side", err=True)
+        click.echo("\nmillions of candidate-steps per second, best of repeated timings on every side"
+                   " (engines: thousands of robot-steps per second)", err=True)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -14,6 +14,7 @@ from typing import Any, Callable, Sequence
 
 import click
 
+from .engines import world_choices
 from .guard import DEFAULT_ACTOR_TIMEOUT
 
 
@@ -156,10 +157,15 @@ def actor_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      help="Gaussian noise of this standard deviation on each of the actor's outputs (range [-1, 1]) at every step, seeded. [default: 0]"),
         click.option("--actor-body", type=str, default=None, metavar="KEY=VALUE,...",
                      help="The actor's body differs from the observer's: world parameters, e.g. max_speed=30,max_steering=2.5 (robotom info --env ENV lists them). [default: the observer's]"),
+        click.option("--world", type=click.Choice(world_choices()), default=None,
+                     help="Where the actor lives: robotom's fast simulator, or the engine the paper used (enki: the e-puck in Enki; physx: the cars in PhysX). The observer always models it with the fast simulator. [default: fast]"),
+        click.option("--engine-noise/--no-engine-noise", default=None,
+                     help="The engine's own noise (Enki: +-5 % on each wheel speed), seeded. [default: on]"),
     ]
 
-    def wrapper(*args: Any, actuator_noise: Any, actor_body: Any, **kw: Any) -> Any:
-        return f(*args, embodiment={"actuator_noise": actuator_noise, "body": actor_body}, **kw)
+    def wrapper(*args: Any, actuator_noise: Any, actor_body: Any, world: Any, engine_noise: Any, **kw: Any) -> Any:
+        return f(*args, embodiment={"actuator_noise": actuator_noise, "body": actor_body,
+                                    "engine": world, "engine_noise": engine_noise}, **kw)
 
     import functools
 

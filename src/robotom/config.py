@@ -103,14 +103,21 @@ def observing(config: RunConfig, **fields: Any) -> RunConfig:
     return dataclasses.replace(config, observation=dataclasses.replace(config.observation, **given))
 
 
-def embodied(config: RunConfig, actuator_noise: float | None = None, body: Any = None) -> RunConfig:
-    """``config`` with the actor's actuator noise and body (``KEY=VALUE,...`` text or pairs) given
-    (``None``: as it was)."""
+def embodied(
+    config: RunConfig, actuator_noise: float | None = None, body: Any = None,
+    engine: str | None = None, engine_noise: bool | None = None,
+) -> RunConfig:
+    """``config`` with the actor's actuator noise, body (``KEY=VALUE,...`` text or pairs), the
+    world it lives in (``fast`` or an engine) and the engine's noise given (``None``: as it was)."""
     from .embodiment import parse_body
 
     e = config.embodiment
     if actuator_noise is not None:
         e = dataclasses.replace(e, actuator_noise=actuator_noise)
+    if engine is not None:
+        e = dataclasses.replace(e, engine=engine)
+    if engine_noise is not None:
+        e = dataclasses.replace(e, engine_noise=engine_noise)
     if body is not None:
         e = dataclasses.replace(e, body=parse_body(body) if isinstance(body, str) else tuple(body))
     return dataclasses.replace(config, embodiment=e)

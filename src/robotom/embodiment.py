@@ -13,14 +13,21 @@ with the world's parameters). The actor need not share it:
 * ``actuator_noise``: Gaussian noise of this standard deviation (in output
   units, where the motors' range is [-1, 1]) added to each of the actor's
   outputs at every step, then clipped to [-1, 1], as Enki adds noise to an
-  e-puck's wheel speeds (``--actuator-noise F``).
+  e-puck's wheel speeds (``--actuator-noise F``);
+* ``engine``: where the actor lives, robotom's fast simulator (``fast``) or
+  the engine the paper used, Enki for the e-puck and PhysX for the cars
+  (``--world enki|physx``, :mod:`robotom.engines`), with the engine's own
+  noise on unless ``engine_noise`` is false (``--no-engine-noise``).
 
-The actor is learned (``robotom run``) and runs in its own body. Its
+The actor is learned (``robotom run``) and runs in its own body, in its own
+world (an engine's, when it lives in one: it is then evolved in the fast world
+with its body and accepted by its reach check in the engine,
+:func:`robotom.pipeline.actor_phase`). Its
 actuator noise is drawn per trajectory from a generator seeded by one draw
 of the run's and the trajectory's scene (:func:`robotom.placement.scene_generator`),
 so a resumed run sees the same noise. Held-out errors and the oracle of
-exploitation use the actor in its own body without actuator noise: what
-can be predicted of it. The defaults (the observer's body, no noise) leave
+exploitation use the actor in its own body and world without actuator
+noise or the engine's noise: what can be predicted of it. The defaults (the observer's body, no noise) leave
 every result as it was.
 """
 
@@ -44,6 +51,8 @@ class EmbodimentConfig:
 
     actuator_noise: float = 0.0  #: standard deviation on each output (output units, range [-1, 1])
     body: tuple[tuple[str, float], ...] = ()  #: (world parameter, value) pairs of the actor's body
+    engine: str = "fast"  #: where the actor lives: robotom's fast simulator or an engine (:mod:`robotom.engines`)
+    engine_noise: bool = True  #: the engine's own noise (Enki's wheel speeds) on
 
     def __post_init__(self) -> None:
         v = self.actuator_noise
@@ -56,11 +65,17 @@ class EmbodimentConfig:
         for k, x in self.body:
             if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
                 raise RobotomError(f"actor body: {k} must be a finite number (got {x!r})")
+        from .engines import world_choices
+
+        if self.engine not in world_choices():
+            raise RobotomError(f"unknown world {self.engine!r} for the actor (known: {', '.join(world_choices())})")
+        if not isinstance(self.engine_noise, bool):
+            raise RobotomError(f"engine_noise must be true or false (got {self.engine_noise!r})")
 
     @property
     def exact(self) -> bool:
-        """The actor is what the observer assumes: its body, no noise."""
-        return self.actuator_noise == 0 and not self.body
+        """The actor is what the observer assumes: its body, in the fast world, no noise."""
+        return self.actuator_noise == 0 and not self.body and self.engine == "fast"
 
 
 def parse_body(text: str) -> tuple[tuple[str, float], ...]:
@@ -101,8 +116,18 @@ def body_fields(world: World) -> list[str]:
     return [k for k in numeric(world) if k not in NOT_BODY] + [f"sensors.{k}" for k in numeric(world.sensors)]
 
 
-def actor_world(world: World, config: EmbodimentConfig) -> World:
-    """The world the actor lives in: ``world`` with the body's parameters replaced (checked)."""
+def actor_world(world: World, config: EmbodimentConfig, exact: bool = False) -> World:
+    """The world the actor lives in: ``world`` with the body's parameters replaced (checked),
+    in the engine ``config.engine`` (:func:`robotom.engines.engine_world`), with the engine's
+    noise as configured, or off when ``exact`` (held-out lights, the oracle: what can be
+    predicted of the actor)."""
+    from .engines import engine_world
+
+    body = _body_world(world, config)
+    return engine_world(body, config.engine, config.engine_noise and not exact)
+
+
+def _body_world(world: World, config: EmbodimentConfig) -> World:
     if not config.body:
         return world
     known = body_fields(world)

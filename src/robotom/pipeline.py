@@ -150,6 +150,13 @@ def predictability(
     }
 
 
+def lives_in(world: World, config: RunConfig) -> dict[str, Any]:
+    """``{"world": ...}``: the world the actor lives in, where it is not the observer's."""
+    if config.embodiment.engine == "fast" and not config.embodiment.body:
+        return {}
+    return {"world": actor_world(world, config.embodiment).describe()}
+
+
 def spearman(a: np.ndarray, b: np.ndarray) -> float | None:
     """Spearman rank correlation (no ties expected in continuous data)."""
     if a.size < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
@@ -163,10 +170,18 @@ def spearman(a: np.ndarray, b: np.ndarray) -> float | None:
 def actor_phase(
     world: World, config: RunConfig, rng: np.random.Generator, progress: Progress | None = None
 ) -> tuple[Controller, dict[str, Any]]:
-    """Step 1: learn the actor (and its acceptance record), in its own body (``config.embodiment``)."""
+    """Step 1: learn the actor (and its acceptance record), in its own body (``config.embodiment``).
+
+    An actor that lives in an engine is evolved in the fast world with its body (evolution
+    runs thousands of trajectories: about 0.02 us per step there, 7 in Enki, 130 in PhysX)
+    and accepted by its reach check in the engine, where it lives."""
     if progress is not None:
         progress("actor", 0, 1)
-    actor, record = learn_actor(actor_world(world, config.embodiment), rng, config.actor)
+    lives = actor_world(world, config.embodiment)
+    evolves = lives.fast() if hasattr(lives, "fast") else lives
+    actor, record = learn_actor(evolves, rng, config.actor, check_world=lives)
+    if lives is not evolves:
+        record = {**record, "evolved_in": "fast", "checked_in": config.embodiment.engine}
     if progress is not None:
         progress("actor", 1, 1)
     return actor, record
@@ -176,7 +191,7 @@ def heldout_phase(world: World, actor: Actor, config: RunConfig, rng: np.random.
     """``config.n_heldout`` random lights and the actor's trajectories there (never shown to the
     observer), in its own body and without actuator noise: what can be predicted of it."""
     scene = decode(world, random_placements(world, config.n_heldout, rng))
-    return scene, observe_actor(actor_world(world, config.embodiment), actor, scene)
+    return scene, observe_actor(actor_world(world, config.embodiment, exact=True), actor, scene)
 
 
 def actor_runner(
@@ -265,7 +280,7 @@ def exploit_phase(
     and the model-free baseline (the bank). The actor runs as it lives (:func:`actor_runner`)."""
     if progress is not None:
         progress("exploitation", 0, 1)
-    body = actor_world(world, config.embodiment)
+    body = actor_world(world, config.embodiment, exact=True)
     ex = exploit(
         world, actor_runner(world, actor, config, motor_rng), result.ensemble, result.layers, config.exploit,
         oracle=lambda s: observe_actor(body, actor, s), bank=(result.scene, result.trajectories),
@@ -323,7 +338,8 @@ def run(
     report["errors"] = ex.summary()
     report["exploitation"] = exploitation_report(ex, config)
     report["heldout"] = held_errors
-    report["actor"] = {**actor_record, "predictability": predictability(actor_world(world, config.embodiment), actor, held[0])}
+    report["actor"] = {**actor_record, "predictability": predictability(actor_world(world, config.embodiment, exact=True), actor, held[0]),
+                       **lives_in(world, config)}
     report["history"] = result.history
     return Outcome(report, result, actor, ex)
 
@@ -344,7 +360,8 @@ def observe(
         tracker_rng=gens["observation"], motor_rng=gens["motors"],
     )
     report = base_report(world, seed, config, "observe")
-    report["actor"] = {"spec": getattr(actor, "name", "controller"), "predictability": predictability(actor_world(world, config.embodiment), actor, held[0])}
+    report["actor"] = {"spec": getattr(actor, "name", "controller"), "predictability": predictability(actor_world(world, config.embodiment, exact=True), actor, held[0]),
+                       **lives_in(world, config)}
     report["heldout"] = held_errors
     report["history"] = result.history
     return Outcome(report, result)

@@ -71,7 +71,13 @@ def rollout_reference(
 def rollout(
     world: World, params: np.ndarray, layers: Sequence[int], scene: Scene, steps: int | None = None
 ) -> np.ndarray:
-    """Poses ``(P, K, T + 1, 3)`` of networks ``params`` (``(P, N_w)``) on ``scene``."""
+    """Poses ``(P, K, T + 1, 3)`` of networks ``params`` (``(P, N_w)``) on ``scene``.
+
+    A world living in an engine (:mod:`robotom.engines`) runs them there.
+    """
+    engine = getattr(world, "run_networks", None)
+    if engine is not None:
+        return engine(params, layers, scene, steps)
     spec = _kernel_spec(world)
     if spec is None:
         return rollout_reference(world, params, layers, scene, steps)

@@ -29,6 +29,10 @@ PAPER_TABLE3: dict[str, dict[str, Any]] = {
 
 
 
+#: how Table 3 names the engine an actor lived in (``--world``)
+ENGINE_LABELS = {"enki": "Enki", "physx": "PhysX"}
+
+
 def _mean_se(values: Sequence[float]) -> tuple[float, float]:
     v = np.asarray(values, dtype=float)
     se = float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else float("nan")
@@ -59,6 +63,7 @@ def table3(reports: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
                 k: row[k]["mean"] / row["oracle"]["mean"] if row["oracle"]["mean"] > 0 else None
                 for k in (*STRATEGY_KEYS, "model_free")
             }
+        row["actor_world"] = runs[0].get("config", {}).get("embodiment", {}).get("engine", "fast")
         paper = PAPER_TABLE3.get(env)
         if paper is not None:
             row["paper"] = {k: {"mean": paper[k][0], "se": paper[k][1]} for k in STRATEGY_KEYS}
@@ -89,6 +94,8 @@ def table3_markdown(t: dict[str, Any]) -> str:
             label = f"{env} ({p['label']})"
         else:
             theirs, pr, label = "- | - | -", "- | -", env
+        if row.get("actor_world", "fast") != "fast":
+            label += f", actor in {ENGINE_LABELS.get(row['actor_world'], row['actor_world'])}"
         lines.append(f"| {label} | {len(row['straight_line']['runs'])} | {ours} | {ratios} | {theirs} | {pr} |")
     lines.append("")
     lines.append("Mean closest approach of the actor to the trap over 100 trap angles (cm), mean ± standard error over runs. "
