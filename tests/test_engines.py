@@ -221,6 +221,13 @@ def test_world_options_are_checked_in_one_line():
         embodied(RunConfig(), engine="bullet")
 
 
+def test_a_body_the_engine_cannot_have_is_refused_before_any_work(tmp_path):
+    r = CliRunner().invoke(main, ["run", "--env", "epuck", "--world", "enki", "--actor-body", "axle=4.5",
+                                  "--scale", "smoke", "--out", str(tmp_path / "x")])
+    assert r.exit_code != 0 and "axle 5.1, which --actor-body cannot change" in r.output
+    assert "Traceback" not in r.output and not (tmp_path / "x").exists()
+
+
 def test_a_missing_enki_is_a_one_line_error_saying_how_to_install_it(monkeypatch):
     from robotom.engines import enki
 

@@ -58,6 +58,7 @@ class EngineSpec:
     worlds: tuple[str, ...]  #: the fast worlds (by name) it can build
     noisy: bool  #: the engine has noise of its own (``--engine-noise``)
     install: str  #: what to tell a user who lacks it
+    fixed: tuple[tuple[str, float], ...] = ()  #: body parameters the engine fixes (name, value)
 
     def bodies(self) -> Any:
         """The backend class (imports the engine's module)."""
@@ -69,6 +70,7 @@ ENGINES: dict[str, EngineSpec] = {
     "enki": EngineSpec(
         "enki", "robotom.engines.enki:EnkiEpucks", ("epuck",), True,
         "apt-get install python3-enki2 (as root), then make engines",
+        fixed=(("max_wheel_speed", 12.8), ("axle", 5.1)),  # Enki's e-puck: DifferentialWheeled(5.1, 12.8, ...)
     ),
     "physx": EngineSpec(
         "physx", "robotom.engines.physx:PhysxCars", ("car", "car-trap"), False,
@@ -98,6 +100,10 @@ def engine_world(world: "World", engine: str, noise: bool = True) -> "World":
     if engine == FAST:
         return world
     check_engine(engine, world.name)
+    for name, value in ENGINES[engine].fixed:
+        if getattr(world, name, value) != value:
+            raise RobotomError(f"{engine}'s robot has {name} {value:g}, which --actor-body cannot change "
+                               f"(asked for {getattr(world, name):g})")
     require_engine(engine)
     from .worlds import ENGINE_WORLDS
 
