@@ -34,11 +34,13 @@ $(VENV)/.installed-test: $(VENV)/.installed-core
 
 # The engines, where the machine allows: a machine without apt-get, root or the package gets a
 # note, and robotom runs on its fast worlds (--world enki|physx then say how to install them).
+# The marker is written only when both engines import, so that a later `make engines` (as root,
+# say) tries again.
 $(VENV)/.installed-engines: $(VENV)/.installed-core
 	sh tools/install-enki $(BIN)/python
 	($(BIN)/python -m pip install --quiet --no-deps "$(SAPIEN)" && $(BIN)/python -m pip install --quiet $(PHYSX_DEPS)) || \
 		echo "make engines: SAPIEN (PhysX) could not be installed here; --world physx stays unavailable" >&2
-	touch $@
+	if $(BIN)/python -c "import pyenki, sapien" >/dev/null 2>&1; then touch $@; fi
 
 venv: $(VENV)/.installed-core
 

@@ -66,3 +66,23 @@ def test_checkpoint_from_another_configuration_is_refused(tmp_path, learned_acto
         Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
 
 
+
+
+def test_a_checkpoint_of_an_actor_that_lived_otherwise_is_refused(tmp_path):
+    """How and where the actor lives decides the bank: a checkpoint made with other actor settings
+    (actuator noise here; --world, --actor-body likewise) is refused, not resumed into a mix."""
+    from robotom import pipeline
+    from robotom.actors import load_actor
+    from robotom.config import embodied, scale_config
+    from robotom.errors import RobotomError
+    from robotom.worlds import make_world
+
+    world = make_world("car")
+    actor = load_actor("robotom.braitenberg:car_seeker", world)
+    config = scale_config("smoke", "car")
+    ckpt = tmp_path / "eea.ckpt.npz"
+    pipeline.observe(world, actor, 0, config, checkpoint=ckpt)
+    assert ckpt.exists()
+    pipeline.observe(world, actor, 0, config, checkpoint=ckpt)  # the same settings resume
+    with pytest.raises(RobotomError, match="another world or configuration"):
+        pipeline.observe(world, actor, 0, embodied(config, actuator_noise=0.05), checkpoint=ckpt)

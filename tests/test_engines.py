@@ -172,8 +172,8 @@ def test_a_python_actor_and_a_stateful_one_live_in_enki(enki):
         assert np.array_equal(traj, observe_actor(world, actor, scene))
 
 
-# Measured on 20 random networks x 8 lights (robotom compare-worlds --env car): mean per-step gap
-# 1.37 cm free running, 0.34 cm one step from PhysX's pose; nearly all of it is the heuristic's Euler
+# Measured on 20 random networks x 8 lights (robotom compare-worlds --env car, --env car-trap): mean
+# per-step gap 1.37 and 1.76 cm free running, 0.34 and 0.25 cm one step from PhysX's pose; nearly all of it is the heuristic's Euler
 # step, which an exact kinematic tricycle misses by as much (src/robotom/engines/physx.py).
 CAR_FREE_RUN_TOLERANCE_CM = 2.0
 CAR_ONE_STEP_TOLERANCE_CM = 0.5
@@ -182,12 +182,13 @@ CAR_ONE_STEP_TOLERANCE_CM = 0.5
 def test_the_fast_car_agrees_with_physx_and_calibrates_to_its_body(physx):
     from robotom.engines.calibrate import Probe, agreement, calibrate
 
-    car = make_world("car")
     probe = Probe(controllers=6, lights=3, seed=3)
-    a = agreement(car, "physx", probe)
-    assert a["noise_off"]["mean_cm"] < CAR_FREE_RUN_TOLERANCE_CM
-    assert a["onestep"]["mean_cm"] < CAR_ONE_STEP_TOLERANCE_CM
-    assert "noise_on" not in a  # PhysX has no noise of its own
+    for env in ("car", "car-trap"):
+        a = agreement(make_world(env), "physx", probe)
+        assert a["noise_off"]["mean_cm"] < CAR_FREE_RUN_TOLERANCE_CM, env
+        assert a["onestep"]["mean_cm"] < CAR_ONE_STEP_TOLERANCE_CM, env
+        assert "noise_on" not in a  # PhysX has no noise of its own
+    car = make_world("car")
     c = calibrate(car, "physx", probe)
     assert c["fitted"]["max_speed"] == pytest.approx(40.0, rel=0.06)
     assert c["fitted"]["max_steering"] == pytest.approx(3.0, rel=0.06)
@@ -219,6 +220,9 @@ def test_world_options_are_checked_in_one_line():
     assert r.exit_code == 2 and "bullet" in r.output
     with pytest.raises(RobotomError, match="unknown world 'bullet'"):
         embodied(RunConfig(), engine="bullet")
+    for where in ("fast", "physx"):  # nothing to turn off: said, not silently recorded
+        r = CliRunner().invoke(main, ["run", "--env", "car", "--world", where, "--no-engine-noise", "--out", "x"])
+        assert r.exit_code != 0 and "has no noise of its own" in r.output and "Traceback" not in r.output
 
 
 def test_a_body_the_engine_cannot_have_is_refused_before_any_work(tmp_path):
@@ -245,6 +249,8 @@ def test_compare_worlds_prints_the_gap_and_the_calibration(enki):
     assert set(d["calibration"]["fitted"]) == {"max_wheel_speed", "axle"}
     r = CliRunner().invoke(main, ["compare-worlds", "--env", "epuck", "--controllers", "3", "--lights", "2"])
     assert r.exit_code == 0 and "epuck in enki" in r.output and "calibration" in r.output
+    r = CliRunner().invoke(main, ["compare-worlds", "--env", "car", "--controllers", "10000", "--lights", "10000"])
+    assert r.exit_code == 2 and "at most 40000 paths" in r.output and "Traceback" not in r.output
 
 
 def test_bench_times_the_engine_beside_the_fast_kernel(enki):

@@ -54,7 +54,8 @@ def test_table3_has_ours_beside_the_papers(smoke):
         assert row["oracle_gap"]["tom_ensemble"] == pytest.approx(row["tom_ensemble"]["mean"] / row["oracle"]["mean"])
     assert "| oracle | model-free |" in md
     csv = (out / "table3.csv").read_text().splitlines()
-    assert csv[0] == "world,source,strategy,mean,se,ratio_to_straight_line,median_ratio_to_straight_line,runs"
+    assert csv[0] == "world,source,strategy,mean,se,ratio_to_straight_line,median_ratio_to_straight_line,runs,actor_world"
+    assert all(line.endswith(",fast") for line in csv[1:] if ",robotom," in line)
     assert len(csv) == 1 + 2 * (3 * 2 + 2)
     avp = json.loads((out / "active_vs_passive.json").read_text())
     assert avp["car"]["curves"]["eea"]["trajectories"] == [1, 2, 3]

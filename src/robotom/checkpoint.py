@@ -62,14 +62,17 @@ def generator_from_dict(d: dict[str, Any]) -> np.random.Generator:
     return np.random.Generator(bg)
 
 
-def fingerprint(observer: Observer) -> str:
-    """What a checkpoint must have been made with: the world and the observer's configuration."""
+def fingerprint(observer: Observer, context: dict[str, Any] | None = None) -> str:
+    """What a checkpoint must have been made with: the world, the observer's configuration and
+    ``context``, whatever else decides the trajectories (a run's whole configuration: what the
+    observer sees, how and where the actor lives)."""
     return json.dumps(
-        {"world": observer.world.describe(), "config": dataclasses.asdict(observer.config)}, sort_keys=True, default=str
+        {"world": observer.world.describe(), "config": dataclasses.asdict(observer.config), "run": context},
+        sort_keys=True, default=str,
     )
 
 
-def save(path: str | Path, st: EEAState, observer: Observer) -> None:
+def save(path: str | Path, st: EEAState, observer: Observer, context: dict[str, Any] | None = None) -> None:
     """Write the EEA state atomically (``.npz``, no pickle)."""
     arrays: dict[str, np.ndarray] = {
         "cycle": np.asarray(st.cycle),
@@ -88,18 +91,18 @@ def save(path: str | Path, st: EEAState, observer: Observer) -> None:
         "history": st.history,
         "generator": generator_to_dict(st.rng),
         "strategy": observer.strategy.name,
-        "fingerprint": fingerprint(observer),
+        "fingerprint": fingerprint(observer, context),
     }
     runfolder.save_checkpoint(path, arrays, meta)
 
 
-def load(path: str | Path, observer: Observer) -> EEAState | None:
+def load(path: str | Path, observer: Observer, context: dict[str, Any] | None = None) -> EEAState | None:
     """The state saved at ``path``, or None if there is none."""
     loaded = runfolder.load_checkpoint(path)
     if loaded is None:
         return None
     a, meta = loaded
-    if meta.get("fingerprint") != fingerprint(observer):
+    if meta.get("fingerprint") != fingerprint(observer, context):
         raise RobotomError(f"checkpoint {path} was made with another world or configuration; delete it to start afresh")
     try:
         n = int(a["n_islands"])
@@ -123,13 +126,18 @@ def load(path: str | Path, observer: Observer) -> EEAState | None:
 
 
 class Checkpoint(Hook):
-    """Save the EEA state at ``path`` after every cycle; resume from it when it is there."""
+    """Save the EEA state at ``path`` after every cycle; resume from it when it is there.
 
-    def __init__(self, path: str | Path) -> None:
+    ``context``: what else the checkpoint must have been made with (the run's configuration,
+    :func:`robotom.pipeline.observer_phase`); one made otherwise is refused, not mixed in.
+    """
+
+    def __init__(self, path: str | Path, context: dict[str, Any] | None = None) -> None:
         self.path = Path(path)
+        self.context = context
 
     def resume(self, observer: Observer) -> EEAState | None:
-        return load(self.path, observer)
+        return load(self.path, observer, self.context)
 
     def after_cycle(self, observer: Observer, state: EEAState) -> None:
-        save(self.path, state, observer)
+        save(self.path, state, observer, self.context)

@@ -330,9 +330,11 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
 def simulate(env: str, spec: str, actor_timeout: float, light: tuple[float, float], start: tuple[float, float, float], steps: int | None, trap: tuple[float, float] | None, engine: str, engine_noise: bool) -> None:
     """Print one trajectory as CSV: t (s), x, y (cm), heading (rad)."""
     from .actors import load_actor, observe_actor
+    from .embodiment import EmbodimentConfig
     from .engines import engine_world
     from .worlds import Scene
 
+    EmbodimentConfig(engine=engine, engine_noise=engine_noise)  # checked: noise to turn off where there is none
     world = engine_world(_world(env), engine, engine_noise)
     with _actor_output_to_stderr() as csv:  # whatever the actor writes goes to standard error
         actor = load_actor(spec, world, timeout=actor_timeout)
@@ -415,7 +417,12 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
         rows = [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
         summary = st.summarise(rows)
         curves = st.by_trajectories(rows)
-        table = st.markdown_table(summary, env + (f" ({actor_spec})" if actor_spec else ""))
+        label = env + (f" ({actor_spec})" if actor_spec else "")
+        if config.embodiment.engine != "fast":
+            from .tables import ENGINE_LABELS
+
+            label += f", actor in {ENGINE_LABELS.get(config.embodiment.engine, config.embodiment.engine)}"
+        table = st.markdown_table(summary, label)
         table += "\n\nHeld-out error of the best model (cm), median (quartiles) over seeds, against trajectories in the bank:\n\n"
         table += st.trajectories_table(curves)
         paired = st.paired_exploration(rows)
@@ -560,6 +567,8 @@ def compare_worlds(env: str, engines: list[str] | None, controllers: int, lights
     from .engines.calibrate import Probe, agreement, calibrate
 
     world = _world(env)
+    if controllers * lights > MAX_COMPARED:  # every path is held in memory several times over
+        _fail(f"--controllers x --lights is at most {MAX_COMPARED} paths (asked for {controllers * lights})")
     names = engines or [n for n, spec in ENGINES.items() if env in spec.worlds]
     if not names:
         _fail(f"no engine holds {env} (engines: {', '.join(f'{n} ({chr(44).join(s.worlds)})' for n, s in ENGINES.items())})")
@@ -591,6 +600,10 @@ def compare_worlds(env: str, engines: list[str] | None, controllers: int, lights
         click.echo(f"  calibration (fast world's body fitted to {c['transitions']} engine steps): {fitted}; "
                    f"one-step RMS {c['rms_onestep_default']:.4f} -> {c['rms_onestep_fitted']:.4f} cm")
         click.echo(f"  ({d['seconds']:.1f} s)")
+
+
+#: paths compare-worlds runs at most (controllers x lights): about 0.5 GB of poses in the e-puck's world
+MAX_COMPARED = 40_000
 
 
 def _engines() -> tuple[str, ...]:

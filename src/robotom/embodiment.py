@@ -71,6 +71,10 @@ class EmbodimentConfig:
             raise RobotomError(f"unknown world {self.engine!r} for the actor (known: {', '.join(world_choices())})")
         if not isinstance(self.engine_noise, bool):
             raise RobotomError(f"engine_noise must be true or false (got {self.engine_noise!r})")
+        from .engines import ENGINES
+
+        if not self.engine_noise and not (self.engine in ENGINES and ENGINES[self.engine].noisy):
+            raise RobotomError(f"--no-engine-noise: the {self.engine} world has no noise of its own to turn off")
 
     @property
     def exact(self) -> bool:

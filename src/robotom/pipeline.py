@@ -232,7 +232,7 @@ def observer_phase(
     """
     chain: list[Hook] = [HeldoutHook(*heldout)]
     if checkpoint is not None:
-        chain.append(Checkpoint(checkpoint))
+        chain.append(Checkpoint(checkpoint, context=config.to_dict()))  # how and where the actor lives too
     if progress is not None:
         chain.append(ProgressHook(progress))
     chain.extend(hooks)

@@ -135,20 +135,22 @@ def baselines_markdown(t: dict[str, Any]) -> str:
 
 def table3_csv(t: dict[str, Any]) -> str:
     """One line per world, source and strategy (the baselines where the reports have them);
-    ``median_ratio_to_straight_line`` is the median of the runs' own ratios."""
-    rows = ["world,source,strategy,mean,se,ratio_to_straight_line,median_ratio_to_straight_line,runs"]
+    ``median_ratio_to_straight_line`` is the median of the runs' own ratios; ``actor_world``
+    where robotom's actors lived (``fast``, ``enki``, ``physx``; empty for the paper's rows)."""
+    rows = ["world,source,strategy,mean,se,ratio_to_straight_line,median_ratio_to_straight_line,runs,actor_world"]
     for env, row in t.items():
+        where = row.get("actor_world", "fast")
         for k in (*STRATEGY_KEYS, *(b for b in BASELINES if b in row)):
             runs_sle = row["straight_line"]["runs"]
             ratio = row[k]["mean"] / row["straight_line"]["mean"]
             median = float(np.median([v / s for v, s in zip(row[k]["runs"], runs_sle)]))
             se = "" if row[k]["se"] is None else f"{row[k]['se']:.6g}"
             runs = ";".join(f"{v:.6g}" for v in row[k]["runs"])
-            rows.append(f"{env},robotom,{k},{row[k]['mean']:.6g},{se},{ratio:.6g},{median:.6g},{runs}")
+            rows.append(f"{env},robotom,{k},{row[k]['mean']:.6g},{se},{ratio:.6g},{median:.6g},{runs},{where}")
             if "paper" in row and k in STRATEGY_KEYS:
                 p = row["paper"]
                 pr = 1.0 if k == "straight_line" else p["ratio"][k]
-                rows.append(f"{env},paper,{k},{p[k]['mean']:.6g},{p[k]['se']:.6g},{pr:.6g},,")
+                rows.append(f"{env},paper,{k},{p[k]['mean']:.6g},{p[k]['se']:.6g},{pr:.6g},,,")
     return "\n".join(rows) + "\n"
 
 

@@ -55,9 +55,16 @@ off the tricycle (as above) at about 130 us per car-step. 20 substeps:
 at 10 iterations: 0.63 cm at 1.4 times. From the fast world itself the car
 is about 1.9 cm off (1.8-2.4 cm whatever the settings): that is the
 heuristic's Euler step (it moves along the old heading, then turns), which
-the exact tricycle misses by as much. Fitted to the car's free-running
-paths, the fast world's ``max_speed`` and ``max_steering`` come out as
-39.9 cm/s and 3.03 (the exact tricycle's: 39.96 and 3.03).
+the exact tricycle misses by as much. Fitted by least squares to the car's
+free-running paths under those 32 sequences (a measurement made while
+choosing the design, not a command), the fast world's ``max_speed`` and
+``max_steering`` came out as 39.9 cm/s and 3.03 (the exact tricycle's:
+39.96 and 3.03); ``robotom compare-worlds --env car``'s one-step fit on
+random networks gives 39.1 and 3.06.
+
+PhysX works in single precision: far from the origin positions round
+coarsely (at 1e6 cm, to about a millimetre), so keep starts and lights
+within a few metres of it, as robotom's placements do.
 
 **Batches.** Up to :attr:`CarBody.per_scene` (20) cars share one PhysX
 scene, each at its own start, on top of each other if they start together.
