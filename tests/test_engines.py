@@ -284,20 +284,13 @@ def test_run_with_the_actor_in_an_engine_beats_the_straight_line(env, engine, re
 @pytest.mark.slow
 @pytest.mark.parametrize("env, engine", [("epuck", "enki"), ("car", "physx")])
 def test_a_reproduce_in_an_engine_killed_part_way_resumes_to_the_same_result(env, engine, request, tmp_path):
-    import signal
-    import time
+    from killing import kill_when
 
     request.getfixturevalue(engine)
     cmd = [sys.executable, "-m", "robotom.cli", "reproduce", "--scale", "smoke", "--runs", "1", "--world", engine,
            "--envs", env, "--workers", "1"]
-    proc = subprocess.Popen(cmd + ["--out", str(tmp_path / "killed")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    ckpt = tmp_path / f".killed.robotom-partial/checkpoints/{env}/run_00/eea.ckpt.npz"
-    deadline = time.monotonic() + 120
-    while not ckpt.exists() and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert ckpt.exists(), "no checkpoint appeared before the kill"
+    kill_when(cmd + ["--out", str(tmp_path / "killed")],
+              tmp_path / f".killed.robotom-partial/checkpoints/{env}/run_00/eea.ckpt.npz")
     subprocess.run(cmd + ["--out", str(tmp_path / "killed")], check=True, capture_output=True)
     subprocess.run(cmd + ["--out", str(tmp_path / "whole")], check=True, capture_output=True)
     for f in (f"runs/{env}/run_00/report.json", f"runs/{env}/run_00/data.npz", "table3.json"):

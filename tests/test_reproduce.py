@@ -12,6 +12,7 @@ import time
 import pytest
 from click.testing import CliRunner
 
+from killing import kill_when
 from pngcheck import check_png
 from robotom import reproduce as rp
 from robotom.errors import RobotomError
@@ -125,15 +126,9 @@ def test_finished_runs_of_another_configuration_are_refused_not_mixed_in(smoke):
 def test_a_run_killed_part_way_resumes_to_the_same_result(tmp_path):
     cmd = [sys.executable, "-m", "robotom.cli", "reproduce", "--scale", "quick", "--strategy", "paper", "--runs", "1",
            "--envs", "car", "--workers", "1"]
-    proc = subprocess.Popen(cmd + ["--out", str(tmp_path / "killed")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     # The work goes on beside DIR; DIR appears only when complete.
     ckpt = tmp_path / ".killed.robotom-partial/checkpoints/car/run_00/eea.ckpt.npz"
-    deadline = time.monotonic() + 120
-    while not ckpt.exists() and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert ckpt.exists(), "no checkpoint appeared before the kill"
+    kill_when(cmd + ["--out", str(tmp_path / "killed")], ckpt)
     assert not (tmp_path / "killed").exists()
     assert not (tmp_path / ".killed.robotom-partial/runs/car/run_00/report.json").exists()
     subprocess.run(cmd + ["--out", str(tmp_path / "killed")], check=True, capture_output=True)

@@ -571,7 +571,8 @@ def compare_worlds(env: str, engines: list[str] | None, controllers: int, lights
         _fail(f"--controllers x --lights is at most {MAX_COMPARED} paths (asked for {controllers * lights})")
     names = engines or [n for n, spec in ENGINES.items() if env in spec.worlds]
     if not names:
-        _fail(f"no engine holds {env} (engines: {', '.join(f'{n} ({chr(44).join(s.worlds)})' for n, s in ENGINES.items())})")
+        held = "; ".join(f"{n}: {', '.join(s.worlds)}" for n, s in ENGINES.items())
+        _fail(f"no engine holds {env} (engines and their worlds: {held})")
     probe = Probe(controllers=controllers, lights=lights, seed=seed)
     out = {}
     for name in names:

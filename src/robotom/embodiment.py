@@ -65,14 +65,11 @@ class EmbodimentConfig:
         for k, x in self.body:
             if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
                 raise RobotomError(f"actor body: {k} must be a finite number (got {x!r})")
-        from .engines import world_choices
+        from .engines import ENGINES, check_name
 
-        if self.engine not in world_choices():
-            raise RobotomError(f"unknown world {self.engine!r} for the actor (known: {', '.join(world_choices())})")
+        check_name(self.engine)
         if not isinstance(self.engine_noise, bool):
             raise RobotomError(f"engine_noise must be true or false (got {self.engine_noise!r})")
-        from .engines import ENGINES
-
         if not self.engine_noise and not (self.engine in ENGINES and ENGINES[self.engine].noisy):
             raise RobotomError(f"--no-engine-noise: the {self.engine} world has no noise of its own to turn off")
 

@@ -84,13 +84,18 @@ def world_choices() -> tuple[str, ...]:
     return (FAST, *ENGINES)
 
 
+def check_name(engine: str) -> None:
+    """Refuse a name ``--world`` does not know, in one line."""
+    if engine not in world_choices():
+        raise RobotomError(f"unknown world {engine!r} for the actor (known: {', '.join(world_choices())})")
+
+
 def check_engine(engine: str, env: str) -> None:
     """Refuse an unknown engine, or one that cannot hold world ``env``, in one line."""
+    check_name(engine)
     if engine == FAST:
         return
-    spec = ENGINES.get(engine)
-    if spec is None:
-        raise RobotomError(f"unknown world {engine!r} for the actor (known: {', '.join(world_choices())})")
+    spec = ENGINES[engine]
     if env not in spec.worlds:
         raise RobotomError(f"{engine} holds only {', '.join(spec.worlds)}, not {env}")
 

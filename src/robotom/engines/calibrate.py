@@ -75,11 +75,10 @@ def agreement(world: World, engine: str, probe: Probe = Probe()) -> dict[str, An
     fast = rollout(world, params, layers, scene)
     from . import ENGINES
 
-    out: dict[str, Any] = {}
-    for label, noise in (("noise_off", False), ("noise_on", True))[: 2 if ENGINES[engine].noisy else 1]:
-        live = rollout(engine_world(world, engine, noise), params, layers, scene)
-        out[label] = _gaps(live, fast)
     quiet = rollout(engine_world(world, engine, False), params, layers, scene)
+    out: dict[str, Any] = {"noise_off": _gaps(quiet, fast)}
+    if ENGINES[engine].noisy:
+        out["noise_on"] = _gaps(rollout(engine_world(world, engine, True), params, layers, scene), fast)
     out["onestep"] = onestep_gap(world, params, layers, scene, quiet)
     out["path_extent_cm"] = float(
         np.linalg.norm(fast[..., :2] - fast[..., :1, :2], axis=-1).max(axis=-1).mean()

@@ -133,8 +133,10 @@ class EnkiEpucks:
     """
 
     def __init__(self, world: World, starts: np.ndarray, seed: np.ndarray, noise: bool) -> None:
+        from . import ENGINES
+
         enki = load_pyenki()
-        for name, value in (("max_wheel_speed", 12.8), ("axle", 5.1)):
+        for name, value in ENGINES["enki"].fixed:
             if getattr(world, name, None) != value:
                 raise RobotomError(
                     f"Enki's e-puck has {name} {value:g}; the world asks for {getattr(world, name, None)!r}"
