@@ -290,3 +290,34 @@ def test_a_model_that_fits_neither_class_is_refused():
     layers = layer_sizes(world.n_inputs, (4,), world.n_outputs)
     with pytest.raises(RobotomError, match="fits neither layers"):
         rollout(world, np.zeros((1, n_params(layers) + 1)), layers, Scene.make([[30.0, 0.0]]))
+
+
+@pytest.mark.parametrize("n_pairs", [1, 7, 8, 40, 41, 79, 480, 800, 4001])
+@pytest.mark.parametrize("n_threads", [1, 2, 3, 16])
+def test_rollout_blocks_cover_every_pair_and_share_out_evenly(n_pairs, n_threads):
+    lanes = kernels._lanes(n_pairs, n_threads)
+    n_blocks = -(-n_pairs // lanes)
+    assert 8 <= lanes <= max(8, kernels.BLOCK) and lanes % 8 == 0
+    assert n_blocks * lanes >= n_pairs > (n_blocks - 1) * lanes  # every pair, no empty block
+    if n_pairs >= 8 * n_threads:  # then no thread is left without a block, nor given one more than another
+        assert n_blocks % n_threads == 0 or n_blocks * lanes - n_pairs < lanes
+
+
+@pytest.mark.parametrize("name", ["car-trap", "epuck"])
+def test_a_pair_path_does_not_depend_on_its_block(name):
+    # the block width follows the number of pairs and threads (kernels._lanes): a pair's path must not
+    world = make_world(name)
+    rng = np.random.default_rng(11)
+    layers, params, scene = random_case(world, rng, p=9, k=7)
+    body, body_p, sensor_p, n_trap = world.kernel_spec()
+    lay = np.asarray(layers, dtype=np.int64)
+    paths = []
+    for n_threads in (1, 2, 5, 64):
+        out = np.empty((9, 7, world.steps + 1, 3))
+        kernels.rollout_kernel(params, lay, scene.lights, scene.traps, scene.starts, body, body_p, sensor_p, n_trap,
+                               world.steps, out, -1, n_threads)
+        paths.append(out)
+    alone = rollout(world, params[4:5], layers, Scene.make(scene.lights[2:3], scene.traps[2:3], scene.starts[2:3]))
+    for out in paths[1:]:
+        np.testing.assert_array_equal(out, paths[0])
+    np.testing.assert_array_equal(alone[0, 0], paths[0][4, 2])

@@ -234,6 +234,15 @@ def _configure(scale: str, env: str, strategy: str | None = None, observation: d
     return config
 
 
+def _compile_ahead(strategies: Any) -> None:
+    """On a fresh machine the observer's kernels compile on a second core while this process
+    compiles the rollout and learns its actor (:mod:`robotom.precompile`)."""
+    from . import precompile
+    from .strategies import get_strategy
+
+    precompile.start(k for s in strategies for k in get_strategy(s).kernels)
+
+
 def _run_into(place: Any, world: Any, scale: str, work: Any, **report: Any) -> tuple[Any, float]:
     """``work(progress)`` under a progress bar, its report given ``scale`` and ``report``'s keys,
     then written into ``place`` (staged, swapped in whole); returns the outcome and the seconds."""
@@ -276,6 +285,7 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
     world = _world(env)
     config = _configure(scale, env, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model)
     with Output(out) as place:  # checked and locked before any work
+        _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(place, world, scale, lambda bar: pipeline.run(world, seed, config, bar))
     _summary(outcome.report, seconds)
     click.echo(f"wrote {place.path}/report.json, actor.json, models/", err=True)
@@ -311,6 +321,7 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
     )
     with Output(out) as place:  # checked and locked before any work
         actor = load_actor(actor_spec, world, timeout=actor_timeout)
+        _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(place, world, scale, lambda bar: pipeline.observe(world, actor, seed, config, bar),
                                      actor={"spec": actor_spec})
     _summary(outcome.report, seconds)
@@ -408,6 +419,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration], model or [obs.model])
     with Output(out, "study") if out is not None else contextlib.nullcontext() as place:  # checked and locked before any work
         actor = load_actor(actor_spec, world, timeout=actor_timeout) if actor_spec else None
+        _compile_ahead(dict.fromkeys(v.strategy for v in variant_list))
         bar = TerminalProgress()
         try:
             rows = st.study(world, list(range(seeds)), config, variant_list, actor, threshold, bar)
@@ -461,6 +473,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
     observation = {"positions_only": None if recorded.headings else True}
     config = _configure(scale, env, strategy or NOISY_DEFAULT_STRATEGY, observation, lm_iterations=iterations, model=model)
     with Output(out) as place:  # checked and locked before any work
+        _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(
             place, world, scale, lambda bar: pipeline.fit(world, recorded, seed, config, bar, source=Path(tracks_file).name)
         )

@@ -60,7 +60,7 @@ PIO2_LO = 2.0222662487959506e-21
 _A0, _A1, _A2, _A3, _A4, _A5, _A6, _A7, _A8, _A9, _A10, _A11 = ATAN_P
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def atan(x):
     """arctan(x), branch-free (see the module docstring for its error)."""
     a = abs(x)
@@ -99,7 +99,7 @@ _C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8 = (-1 / 2, 1 / 24, -1 / 720, 1 / 40320, -
                                           -1 / 87178291200, 1 / 20922789888000)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def sincos(x):
     """``(sin x, cos x)``, branch-free (see the module docstring for its error)."""
     k = np.floor(x * TWO_OVER_PI + 0.5)  # a float (math.floor would give an integer)

@@ -44,8 +44,9 @@ from numba import njit, prange
 from .fastmath import atan, sincos
 
 TWO_OVER_PI = 2.0 / math.pi
-#: pairs (controller, scene) that the rollout kernel steps side by side, one per SIMD lane
-BLOCK = 32
+#: the most pairs (controller, scene) that the rollout kernel steps side by side, one per
+#: SIMD lane (ten 256-bit vectors; :func:`_lanes` picks the block's width)
+BLOCK = 40
 
 #: body code of the paper's three-wheeled car (:mod:`robotom.worlds.car`)
 CAR_BODY = 0
@@ -55,7 +56,7 @@ EPUCK_BODY = 1
 BODIES = {CAR_BODY: "car", EPUCK_BODY: "e-puck"}
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _sensor(x, y, ux, uy, sx, sy, radius, reference):
     """One directional sensor's reading of a point source (cardioid x 1/(1+d^2/r^2)).
 
@@ -73,7 +74,7 @@ def _sensor(x, y, ux, uy, sx, sy, radius, reference):
     return 0.5 * (1.0 + cos_phi) / (1.0 + d2 / (reference * reference))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf):
     """All sensor readings at pose ``(x, y)``, heading ``(cos, sin) = (ch, sh)``, into ``buf``.
 
@@ -96,7 +97,7 @@ def _sense(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf
 LAG_MAX = 0.99
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _fold(value):
     """A lag parameter folded into [0, LAG_MAX] (a triangle wave, the identity on
     [0, LAG_MAX]: no flat region, where a fit could not move it)."""
@@ -104,13 +105,13 @@ def _fold(value):
     return 2.0 * LAG_MAX - a if a > LAG_MAX else a
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _lag(w, lag_off, j):
     """Lag ``j`` of the parameter row ``w`` (:func:`_fold`)."""
     return _fold(w[lag_off + j])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _body_step(body, dt, vmax, third, o0, o1):
     """One step of the body under network outputs ``(o0, o1)`` in [-1, 1].
 
@@ -137,7 +138,7 @@ def _body_step(body, dt, vmax, third, o0, o1):
     return math.nan, math.nan
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _width(layers):
     """The widest layer of a network (its buffers' size)."""
     width = 0
@@ -146,7 +147,7 @@ def _width(layers):
     return width
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _constants(body_p, sensor_p):
     """What every kernel reads before its loop: dt, max speed, third (car: max steering,
     rad; e-puck: axle, cm), sensor radius, light and trap references, and the cosine and
@@ -155,7 +156,7 @@ def _constants(body_p, sensor_p):
     return body_p[0], body_p[1], body_p[2], sensor_p[0], sensor_p[2], sensor_p[3], ca, sa
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _unpack(layers, n_pairs, body_p, sensor_p):
     """Per-pair scratch buffers for the network, and :func:`_constants`."""
     scratch = np.empty((n_pairs, 2, _width(layers)))
@@ -163,7 +164,7 @@ def _unpack(layers, n_pairs, body_p, sensor_p):
     return scratch, dt, vmax, third, radius, lref, tref, ca, sa
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def observed_inputs(layers, poses, lights, traps, sensor_p, n_trap):
     """``(K, n_in + 2, T)``: what a model senses at every observed pose but the last, and the
     heading's cosine and sine there. It does not depend on the model, so the one-step kernels
@@ -174,8 +175,8 @@ def observed_inputs(layers, poses, lights, traps, sensor_p, n_trap):
     radius, lref, tref = sensor_p[0], sensor_p[2], sensor_p[3]
     sa, ca = sincos(sensor_p[1])
     sensed = np.empty((n_k, n_in + 2, n_t))
-    for k in prange(n_k):
-        buf = np.empty(4)
+    buf = np.empty(4)
+    for k in range(n_k):
         for t in range(n_t):
             sh, ch = sincos(poses[k, t, 2])
             _sense(poses[k, t, 0], poses[k, t, 1], ch, sh, ca, sa, lights[k, 0], lights[k, 1], traps[k, 0],
@@ -187,7 +188,7 @@ def observed_inputs(layers, poses, lights, traps, sensor_p, n_trap):
     return sensed
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _residual(out, p, k, t, poses, v, turn, dt, ch, sh, heading_scale):
     """``out[p, k, t]``: the model's next pose from observed pose ``t`` minus the observed one,
     ``(dx, dy, heading_scale * dheading)``, the heading's difference wrapped to [-pi, pi)."""
@@ -199,14 +200,14 @@ def _residual(out, p, k, t, poses, v, turn, dt, ch, sh, heading_scale):
     out[p, k, t, 2] = heading_scale * dh
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _pair(q, n_k):
     """Controller and scene of pair ``q`` (scenes vary fastest)."""
     p = q // n_k
     return p, q - p * n_k
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _advance_lanes(body, st, o, dt, vmax, third):
     """The Euler step of every lane of a block: pose ``st[0:3]`` by :func:`_body_step` under
     outputs ``o``, along the heading's cosine and sine ``st[3:5]``."""
@@ -217,15 +218,28 @@ def _advance_lanes(body, st, o, dt, vmax, third):
         st[2, i] += turn
 
 
+@njit(cache=True, error_model="numpy")
+def _lanes(n_pairs, n_threads):
+    """Pairs per block of :func:`rollout_kernel`: at most :data:`BLOCK`, a multiple of 8 lanes,
+    and a number of blocks that is a multiple of the threads, so that none waits for a last
+    block (40 candidates on 12 lights with two threads: 12 blocks of 40; on one light, 2 of 24)."""
+    n_blocks = (n_pairs + BLOCK - 1) // BLOCK
+    n_blocks = ((n_blocks + n_threads - 1) // n_threads) * n_threads
+    per = (n_pairs + n_blocks - 1) // n_blocks
+    return max(8, ((per + 7) // 8) * 8)
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
-def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, lag_off=-1):
+def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, lag_off=-1,
+                   n_threads=1):
     """Fill ``out[p, k, t] = (x, y, heading)`` for every controller, scene and step.
 
     params (P, N_w) float64 (``N_w + 2`` for lagged networks, ``lag_off`` =
     ``N_w``); layers (L,) int64; lights, traps (K, 2); starts (K, 3); body a
     code of :data:`BODIES`; out (P, K, steps + 1, 3), written in place.
 
-    The P*K pairs go in blocks of :data:`BLOCK` (``prange`` over blocks); a
+    The P*K pairs go in blocks of at most :data:`BLOCK` (:func:`_lanes`;
+    ``prange`` over blocks, ``n_threads`` the threads that share them); a
     block's state, inputs and weights are stored lane by lane, and every
     stage of a step is a loop over the lanes with no call and no branch in
     it (:mod:`robotom.fastmath`), so the compiler runs the lanes on SIMD
@@ -233,100 +247,107 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
     (the same helpers, in the same order), so a pair's path does not depend
     on its block.
     """
-    n_p = params.shape[0]
+    n_pairs = params.shape[0] * lights.shape[0]
+    lanes = _lanes(n_pairs, n_threads)
+    for blk in prange((n_pairs + lanes - 1) // lanes):
+        _rollout_block(np.int64(blk), lanes, params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap,
+                       steps, out, lag_off)
+
+
+@njit(cache=True, error_model="numpy")
+def _rollout_block(blk, B, params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, lag_off):
+    """Block ``blk`` of ``B`` pairs of :func:`rollout_kernel`."""
     n_k = lights.shape[0]
     n_w = params.shape[1]
-    n_pairs = n_p * n_k
+    n_pairs = params.shape[0] * n_k
     n_layers = layers.shape[0]
     width = _width(layers)
     dt, vmax, third, radius, lref, tref, ca, sa = _constants(body_p, sensor_p)
-    B = BLOCK
-    for blk in prange((n_pairs + B - 1) // B):
-        lo = blk * B
-        n = min(B, n_pairs - lo)
-        w = np.empty((n_w, B))  # weights, lane by lane (a padded lane repeats the last pair)
-        st = np.empty((9, B))  # x, y, h, cos h, sin h, light x, y, trap x, y
-        m = np.zeros((2, B))  # lagged outputs
-        buf = np.empty((2, width, B))
-        path = np.empty((steps + 1, 3, B))  # the block's paths, written lane by lane, copied out at the end
-        for i in range(B):
-            p, k = _pair(lo + min(i, n - 1), n_k)
-            for j in range(n_w):
-                w[j, i] = params[p, j]
-            st[0, i] = starts[k, 0]
-            st[1, i] = starts[k, 1]
-            st[2, i] = starts[k, 2]
-            st[5, i] = lights[k, 0]
-            st[6, i] = lights[k, 1]
-            st[7, i] = traps[k, 0]
-            st[8, i] = traps[k, 1]
-        for i in range(B):
-            path[0, 0, i] = st[0, i]
-            path[0, 1, i] = st[1, i]
-            path[0, 2, i] = st[2, i]
-        inp = buf[0]
-        for t in range(steps):
-            for i in range(B):  # sensors (:func:`_sense`)
-                sh, ch = sincos(st[2, i])
-                st[3, i] = ch
-                st[4, i] = sh
-                x = st[0, i]
-                y = st[1, i]
-                lux = ch * ca - sh * sa
-                luy = sh * ca + ch * sa
-                rux = ch * ca + sh * sa
-                ruy = sh * ca - ch * sa
-                inp[0, i] = _sensor(x, y, lux, luy, st[5, i], st[6, i], radius, lref)
-                inp[1, i] = _sensor(x, y, rux, ruy, st[5, i], st[6, i], radius, lref)
-                if n_trap > 0:
-                    inp[2, i] = _sensor(x, y, lux, luy, st[7, i], st[8, i], radius, tref)
-                    inp[3, i] = _sensor(x, y, rux, ruy, st[7, i], st[8, i], radius, tref)
-            off = 0
-            cur = 0
-            for l in range(n_layers - 1):  # the network (robotom.controller.forward), neuron by neuron
-                n_in = layers[l]
-                n_out = layers[l + 1]
-                boff = off + n_in * n_out
-                a = buf[cur]
-                z = buf[1 - cur]
-                for j in range(n_out):  # innermost loops over lanes: those are vectorised
-                    row = off + j * n_in
-                    for i in range(B):
-                        z[j, i] = w[boff + j, i]
-                    for q in range(n_in):
-                        for i in range(B):
-                            z[j, i] += w[row + q, i] * a[q, i]
-                    for i in range(B):
-                        z[j, i] = TWO_OVER_PI * atan(z[j, i])
-                off = boff + n_out
-                cur = 1 - cur
-            o = buf[cur]
-            if lag_off >= 0:
+    lo = blk * B
+    n = min(B, n_pairs - lo)
+    w = np.empty((n_w, B))  # weights, lane by lane (a padded lane repeats the last pair)
+    st = np.empty((9, B))  # x, y, h, cos h, sin h, light x, y, trap x, y
+    m = np.zeros((2, B))  # lagged outputs
+    buf = np.empty((2, width, B))
+    path = np.empty((steps + 1, 3, B))  # the block's paths, written lane by lane, copied out at the end
+    for i in range(B):
+        p, k = _pair(lo + min(i, n - 1), n_k)
+        for j in range(n_w):
+            w[j, i] = params[p, j]
+        st[0, i] = starts[k, 0]
+        st[1, i] = starts[k, 1]
+        st[2, i] = starts[k, 2]
+        st[5, i] = lights[k, 0]
+        st[6, i] = lights[k, 1]
+        st[7, i] = traps[k, 0]
+        st[8, i] = traps[k, 1]
+    for i in range(B):
+        path[0, 0, i] = st[0, i]
+        path[0, 1, i] = st[1, i]
+        path[0, 2, i] = st[2, i]
+    inp = buf[0]
+    for t in range(steps):
+        for i in range(B):  # sensors (:func:`_sense`)
+            sh, ch = sincos(st[2, i])
+            st[3, i] = ch
+            st[4, i] = sh
+            x = st[0, i]
+            y = st[1, i]
+            lux = ch * ca - sh * sa
+            luy = sh * ca + ch * sa
+            rux = ch * ca + sh * sa
+            ruy = sh * ca - ch * sa
+            inp[0, i] = _sensor(x, y, lux, luy, st[5, i], st[6, i], radius, lref)
+            inp[1, i] = _sensor(x, y, rux, ruy, st[5, i], st[6, i], radius, lref)
+            if n_trap > 0:
+                inp[2, i] = _sensor(x, y, lux, luy, st[7, i], st[8, i], radius, tref)
+                inp[3, i] = _sensor(x, y, rux, ruy, st[7, i], st[8, i], radius, tref)
+        off = 0
+        cur = 0
+        for l in range(n_layers - 1):  # the network (robotom.controller.forward), neuron by neuron
+            n_in = layers[l]
+            n_out = layers[l + 1]
+            boff = off + n_in * n_out
+            a = buf[cur]
+            z = buf[1 - cur]
+            for j in range(n_out):  # innermost loops over lanes: those are vectorised
+                row = off + j * n_in
                 for i in range(B):
-                    a0 = _fold(w[lag_off, i])
-                    a1 = _fold(w[lag_off + 1, i])
-                    m[0, i] = a0 * m[0, i] + (1.0 - a0) * o[0, i]
-                    m[1, i] = a1 * m[1, i] + (1.0 - a1) * o[1, i]
-                o = m
-            # one loop per body code, so that the body's branch is not inside the lanes' loop
-            if body == CAR_BODY:
-                _advance_lanes(CAR_BODY, st, o, dt, vmax, third)
-            elif body == EPUCK_BODY:
-                _advance_lanes(EPUCK_BODY, st, o, dt, vmax, third)
-            else:  # an unknown body: NaN
-                _advance_lanes(body, st, o, dt, vmax, third)
-            for c in range(3):
+                    z[j, i] = w[boff + j, i]
+                for q in range(n_in):
+                    for i in range(B):
+                        z[j, i] += w[row + q, i] * a[q, i]
                 for i in range(B):
-                    path[t + 1, c, i] = st[c, i]
-        for i in range(n):
-            p, k = _pair(lo + i, n_k)
-            for t in range(steps + 1):
-                out[p, k, t, 0] = path[t, 0, i]
-                out[p, k, t, 1] = path[t, 1, i]
-                out[p, k, t, 2] = path[t, 2, i]
+                    z[j, i] = TWO_OVER_PI * atan(z[j, i])
+            off = boff + n_out
+            cur = 1 - cur
+        o = buf[cur]
+        if lag_off >= 0:
+            for i in range(B):
+                a0 = _fold(w[lag_off, i])
+                a1 = _fold(w[lag_off + 1, i])
+                m[0, i] = a0 * m[0, i] + (1.0 - a0) * o[0, i]
+                m[1, i] = a1 * m[1, i] + (1.0 - a1) * o[1, i]
+            o = m
+        # one loop per body code, so that the body's branch is not inside the lanes' loop
+        if body == CAR_BODY:
+            _advance_lanes(CAR_BODY, st, o, dt, vmax, third)
+        elif body == EPUCK_BODY:
+            _advance_lanes(EPUCK_BODY, st, o, dt, vmax, third)
+        else:  # an unknown body: NaN
+            _advance_lanes(body, st, o, dt, vmax, third)
+        for c in range(3):
+            for i in range(B):
+                path[t + 1, c, i] = st[c, i]
+    for i in range(n):
+        p, k = _pair(lo + i, n_k)
+        for t in range(steps + 1):
+            out[p, k, t, 0] = path[t, 0, i]
+            out[p, k, t, 1] = path[t, 1, i]
+            out[p, k, t, 2] = path[t, 2, i]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy")
 def distance_kernel(model, actor, metric, out):
     """Trajectory distance of every model (P, K, T+1, 3) to the actor (K, T+1, 3).
 
@@ -339,7 +360,7 @@ def distance_kernel(model, actor, metric, out):
     not skipped: it makes its distance NaN.)
     """
     n_p, n_k, n_t = model.shape[0], model.shape[1], model.shape[2]
-    for p in prange(n_p):
+    for p in range(n_p):
         s = 0.0
         for k in range(n_k):
             prev = 0
@@ -376,51 +397,56 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
     (P, K, T, 3), written in place. The step is :func:`_body_step`, as in
     :func:`rollout_kernel`.
     """
-    n_p = params.shape[0]
+    n_pairs = params.shape[0] * poses.shape[0]
+    sensed = observed_inputs(layers, poses, lights, traps, sensor_p, n_trap)  # once for all P models
+    scratch = np.empty((n_pairs, 2, _width(layers), poses.shape[1] - 1))
+    for idx in prange(n_pairs):
+        _onestep_pair(np.int64(idx), params, layers, poses, sensed, scratch, body, body_p, heading_scale, out, lag_off)
+
+
+@njit(cache=True, error_model="numpy")
+def _onestep_pair(idx, params, layers, poses, sensed, scratch, body, body_p, heading_scale, out, lag_off):
+    """Pair ``idx`` (model ``idx // K``, scene ``idx % K``) of :func:`onestep_kernel`."""
     n_k = poses.shape[0]
     n_t = poses.shape[1] - 1
     n_in = layers[0]
     n_layers = layers.shape[0]
-    width = _width(layers)
     dt, vmax, third = body_p[0], body_p[1], body_p[2]
-    sensed = observed_inputs(layers, poses, lights, traps, sensor_p, n_trap)  # once for all P models
-    scratch = np.empty((n_p * n_k, 2, width, n_t))
-    for idx in prange(n_p * n_k):
-        p, k = _pair(idx, n_k)
-        w = params[p]
-        # the network on every step at once (the steps are the SIMD lanes)
-        off = 0
-        cur = 0
-        for l in range(n_layers - 1):
-            n_a = layers[l]
-            n_out = layers[l + 1]
-            boff = off + n_a * n_out
-            a = sensed[k] if l == 0 else scratch[idx, cur]
-            z = scratch[idx, 1 - cur] if l > 0 else scratch[idx, 0]
-            for j in range(n_out):
-                row = off + j * n_a
-                b = w[boff + j]
-                for t in range(n_t):
-                    z[j, t] = b
-                for q in range(n_a):
-                    wq = w[row + q]
-                    for t in range(n_t):
-                        z[j, t] += wq * a[q, t]
-                for t in range(n_t):
-                    z[j, t] = TWO_OVER_PI * atan(z[j, t])
-            off = boff + n_out
-            cur = 0 if l == 0 else 1 - cur
-        o = scratch[idx, cur]
-        if lag_off >= 0:  # the motor state, carried along the observed poses (m <- a m + (1 - a) o)
-            a0 = _fold(w[lag_off])
-            a1 = _fold(w[lag_off + 1])
-            m0 = 0.0
-            m1 = 0.0
+    p, k = _pair(idx, n_k)
+    w = params[p]
+    # the network on every step at once (the steps are the SIMD lanes)
+    off = 0
+    cur = 0
+    for l in range(n_layers - 1):
+        n_a = layers[l]
+        n_out = layers[l + 1]
+        boff = off + n_a * n_out
+        a = sensed[k] if l == 0 else scratch[idx, cur]
+        z = scratch[idx, 1 - cur] if l > 0 else scratch[idx, 0]
+        for j in range(n_out):
+            row = off + j * n_a
+            b = w[boff + j]
             for t in range(n_t):
-                m0 = a0 * m0 + (1.0 - a0) * o[0, t]
-                m1 = a1 * m1 + (1.0 - a1) * o[1, t]
-                o[0, t] = m0
-                o[1, t] = m1
+                z[j, t] = b
+            for q in range(n_a):
+                wq = w[row + q]
+                for t in range(n_t):
+                    z[j, t] += wq * a[q, t]
+            for t in range(n_t):
+                z[j, t] = TWO_OVER_PI * atan(z[j, t])
+        off = boff + n_out
+        cur = 0 if l == 0 else 1 - cur
+    o = scratch[idx, cur]
+    if lag_off >= 0:  # the motor state, carried along the observed poses (m <- a m + (1 - a) o)
+        a0 = _fold(w[lag_off])
+        a1 = _fold(w[lag_off + 1])
+        m0 = 0.0
+        m1 = 0.0
         for t in range(n_t):
-            v, turn = _body_step(body, dt, vmax, third, o[0, t], o[1, t])
-            _residual(out, p, k, t, poses, v, turn, dt, sensed[k, n_in, t], sensed[k, n_in + 1, t], heading_scale)
+            m0 = a0 * m0 + (1.0 - a0) * o[0, t]
+            m1 = a1 * m1 + (1.0 - a1) * o[1, t]
+            o[0, t] = m0
+            o[1, t] = m1
+    for t in range(n_t):
+        v, turn = _body_step(body, dt, vmax, third, o[0, t], o[1, t])
+        _residual(out, p, k, t, poses, v, turn, dt, sensed[k, n_in, t], sensed[k, n_in + 1, t], heading_scale)

@@ -262,6 +262,11 @@ def reproduce(
         if executor == "ray":
             results = execute_ray(run_task, tasks, workers, address, progress, _expected_cost)
         else:
+            from . import precompile
+            from .strategies import get_strategy
+
+            # on a fresh machine: the kernels compiled once, on two cores, before the workers load them
+            precompile.ensure(get_strategy(_config(tasks[0]).observer.strategy).kernels)
             results = execute_local(run_task, tasks, workers, progress, _expected_cost)
         reports: dict[str, list[dict[str, Any]]] = {env: [] for env in envs}
         for t, r in zip(tasks, results):

@@ -13,9 +13,10 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import numba
 import numpy as np
 
-from . import kernels
+from . import kernels, precompile
 from .controller import forward, is_lagged, lags, n_params
 from .errors import RobotomError
 from .worlds.base import Scene, World
@@ -86,6 +87,7 @@ def rollout(
     lag_off = n_params(layers) if is_lagged(params.shape[1], layers) else -1
     body, body_p, sensor_p, n_trap = spec
     out = np.empty((params.shape[0], len(scene), steps + 1, 3))
+    precompile.wait("rollout")
     kernels.rollout_kernel(
         params,
         np.asarray(layers, dtype=np.int64),
@@ -99,6 +101,7 @@ def rollout(
         steps,
         out,
         lag_off,
+        numba.get_num_threads(),
     )
     return out
 
@@ -146,6 +149,7 @@ def onestep_residuals(
     lag_off = n_params(layers) if is_lagged(params.shape[1], layers) else -1
     body, body_p, sensor_p, n_trap = spec
     out = np.empty((params.shape[0], len(scene), traj.shape[1] - 1, 3))
+    precompile.wait("onestep")
     kernels.onestep_kernel(
         params,
         np.asarray(layers, dtype=np.int64),
@@ -206,6 +210,7 @@ def distance_reference(model: np.ndarray, actor: np.ndarray, metric: str) -> np.
 def distance(model: np.ndarray, actor: np.ndarray, metric: str) -> np.ndarray:
     """Fast version of :func:`distance_reference` (same arguments and result)."""
     out = np.empty(model.shape[0])
+    precompile.wait("distance")
     kernels.distance_kernel(
         np.ascontiguousarray(model), np.ascontiguousarray(actor), METRICS[metric], out
     )

@@ -42,15 +42,16 @@ from typing import Sequence
 import numpy as np
 from numba import njit, prange
 
+from . import precompile
 from .controller import is_lagged, n_params
 from .fastmath import atan, sincos
-from .kernels import (CAR_BODY, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _lag, _residual, _unpack, _width,
-                      observed_inputs)
+from .kernels import (CAR_BODY, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _constants, _lag, _residual, _unpack,
+                      _width, observed_inputs)
 from .rollout import HEADING_SCALE, _kernel_spec, onestep_residuals_reference, rollout_reference
 from .worlds.base import Scene, World
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _sensor_d(x, y, ux, uy, sx, sy, radius, reference, part, i):
     """One sensor's reading (as :func:`robotom.kernels._sensor`) and, into ``part[i]``, its
     partials with respect to ``(x, y, h)``.
@@ -93,7 +94,7 @@ def _sensor_d(x, y, ux, uy, sx, sy, radius, reference, part, i):
     return s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf, part):
     """:func:`robotom.kernels._sense`, with every reading's partials in ``part`` (n_in, 3)."""
     lux = ch * ca - sh * sa
@@ -107,7 +108,7 @@ def _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, b
         buf[3] = _sensor_d(x, y, rux, ruy, tx, ty, radius, tref, part, 3)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_tan):
     """The network (:func:`robotom.controller.forward`) with tangents; returns ``(outputs, their tangents)``.
 
@@ -162,7 +163,7 @@ def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_ta
     return cur, tcur
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _lag_slope(w, lag_off, j):
     """The derivative of :func:`robotom.kernels._lag` with respect to its parameter (+-1)."""
     p = w[lag_off + j]
@@ -171,7 +172,7 @@ def _lag_slope(w, lag_off, j):
     return -sign if a > LAG_MAX else sign
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _lagged_d(w, lag_off, o, to, m0, m1, state_tan, n_tan):
     """The motor lag ``m <- a m + (1 - a) o`` with the motor states' tangents (``state_tan`` rows 3, 4)
     updated in place; returns the new ``(m0, m1)``."""
@@ -185,7 +186,7 @@ def _lagged_d(w, lag_off, o, to, m0, m1, state_tan, n_tan):
     return a0 * m0 + (1.0 - a0) * o[0], a1 * m1 + (1.0 - a1) * o[1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _body_d(body, dt, vmax, third, o0, o1):
     """Partials of :func:`robotom.kernels._body_step`'s ``(v, turn)`` with respect to ``(o0, o1)``."""
     if body == CAR_BODY:
@@ -197,7 +198,7 @@ def _body_d(body, dt, vmax, third, o0, o1):
     return math.nan, math.nan, math.nan, math.nan
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _scratch(layers, n_pairs, n_tan):
     """Per-pair tangent buffers: the network's two layer buffers, the pose and motor states',
     the sensor partials (the kernels' scalar scratch comes from :func:`robotom.kernels._unpack`)."""
@@ -211,64 +212,73 @@ def rollout_jacobian_kernel(params, layers, lights, traps, starts, body, body_p,
     """:func:`robotom.kernels.rollout_kernel` (``out`` the same poses, bit for bit) and
     ``jac[p, k, t, c, n]``, the derivative of position ``c`` (x, y) at step ``t`` with respect
     to parameter ``n`` of model ``p``; jac (P, K, steps + 1, 2, N), written in place."""
-    n_p = params.shape[0]
+    n_pairs = params.shape[0] * lights.shape[0]
+    scratch = _unpack(layers, n_pairs, body_p, sensor_p)[0]
+    tans, states, parts = _scratch(layers, n_pairs, params.shape[1])
+    for idx in prange(n_pairs):
+        _rollout_jacobian_pair(np.int64(idx), params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap,
+                               steps, out, jac, lag_off, scratch, tans, states, parts)
+
+
+@njit(cache=True, error_model="numpy")
+def _rollout_jacobian_pair(idx, params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, jac,
+                           lag_off, scratch, tans, states, parts):
+    """Pair ``idx`` (model ``idx // K``, scene ``idx % K``) of :func:`rollout_jacobian_kernel`."""
     n_k = lights.shape[0]
     n_tan = params.shape[1]
-    scratch, dt, vmax, third, radius, lref, tref, ca, sa = _unpack(layers, n_p * n_k, body_p, sensor_p)
-    tans, states, parts = _scratch(layers, n_p * n_k, n_tan)
-    for idx in prange(n_p * n_k):
-        p = idx // n_k
-        k = idx - p * n_k
-        w = params[p]
-        buf_a = scratch[idx, 0]
-        buf_b = scratch[idx, 1]
-        st = states[idx]
-        part = parts[idx]
-        lx = lights[k, 0]
-        ly = lights[k, 1]
-        tx = traps[k, 0]
-        ty = traps[k, 1]
-        x = starts[k, 0]
-        y = starts[k, 1]
-        h = starts[k, 2]
-        out[p, k, 0, 0] = x
-        out[p, k, 0, 1] = y
-        out[p, k, 0, 2] = h
+    dt, vmax, third, radius, lref, tref, ca, sa = _constants(body_p, sensor_p)
+    p = idx // n_k
+    k = idx - p * n_k
+    w = params[p]
+    buf_a = scratch[idx, 0]
+    buf_b = scratch[idx, 1]
+    st = states[idx]
+    part = parts[idx]
+    lx = lights[k, 0]
+    ly = lights[k, 1]
+    tx = traps[k, 0]
+    ty = traps[k, 1]
+    x = starts[k, 0]
+    y = starts[k, 1]
+    h = starts[k, 2]
+    out[p, k, 0, 0] = x
+    out[p, k, 0, 1] = y
+    out[p, k, 0, 2] = h
+    for n in range(n_tan):
+        jac[p, k, 0, 0, n] = 0.0
+        jac[p, k, 0, 1, n] = 0.0
+    m0 = 0.0
+    m1 = 0.0
+    for t in range(steps):
+        sh, ch = sincos(h)
+        _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a, part)
+        o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan)
+        if lag_off >= 0:
+            m0, m1 = _lagged_d(w, lag_off, o, to, m0, m1, st, n_tan)
+            v, turn = _body_step(body, dt, vmax, third, m0, m1)
+            cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, m0, m1)
+            t0 = st[3]
+            t1 = st[4]
+        else:
+            v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
+            cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, o[0], o[1])
+            t0 = to[0]
+            t1 = to[1]
+        vdt = v * dt
         for n in range(n_tan):
-            jac[p, k, 0, 0, n] = 0.0
-            jac[p, k, 0, 1, n] = 0.0
-        m0 = 0.0
-        m1 = 0.0
-        for t in range(steps):
-            sh, ch = sincos(h)
-            _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a, part)
-            o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan)
-            if lag_off >= 0:
-                m0, m1 = _lagged_d(w, lag_off, o, to, m0, m1, st, n_tan)
-                v, turn = _body_step(body, dt, vmax, third, m0, m1)
-                cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, m0, m1)
-                t0 = st[3]
-                t1 = st[4]
-            else:
-                v, turn = _body_step(body, dt, vmax, third, o[0], o[1])
-                cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, o[0], o[1])
-                t0 = to[0]
-                t1 = to[1]
-            vdt = v * dt
-            for n in range(n_tan):
-                dv = cv0 * t0[n] + cv1 * t1[n]
-                dh = st[2, n]
-                st[0, n] += dt * dv * ch - vdt * sh * dh
-                st[1, n] += dt * dv * sh + vdt * ch * dh
-                st[2, n] = dh + ct0 * t0[n] + ct1 * t1[n]
-                jac[p, k, t + 1, 0, n] = st[0, n]
-                jac[p, k, t + 1, 1, n] = st[1, n]
-            x += v * dt * ch
-            y += v * dt * sh
-            h += turn
-            out[p, k, t + 1, 0] = x
-            out[p, k, t + 1, 1] = y
-            out[p, k, t + 1, 2] = h
+            dv = cv0 * t0[n] + cv1 * t1[n]
+            dh = st[2, n]
+            st[0, n] += dt * dv * ch - vdt * sh * dh
+            st[1, n] += dt * dv * sh + vdt * ch * dh
+            st[2, n] = dh + ct0 * t0[n] + ct1 * t1[n]
+            jac[p, k, t + 1, 0, n] = st[0, n]
+            jac[p, k, t + 1, 1, n] = st[1, n]
+        x += v * dt * ch
+        y += v * dt * sh
+        h += turn
+        out[p, k, t + 1, 0] = x
+        out[p, k, t + 1, 1] = y
+        out[p, k, t + 1, 2] = h
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -285,7 +295,15 @@ def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, 
     once (the steps are the SIMD lanes); each tangent is computed with the
     operations of :func:`_forward_d` in its order.
     """
-    n_p = params.shape[0]
+    sensed = observed_inputs(layers, poses, lights, traps, sensor_p, n_trap)  # inputs, cos h, sin h
+    for idx in prange(params.shape[0] * poses.shape[0]):
+        _onestep_jacobian_pair(np.int64(idx), params, layers, poses, sensed, body, body_p, heading_scale, out, jac,
+                               lag_off)
+
+
+@njit(cache=True, error_model="numpy")
+def _onestep_jacobian_pair(idx, params, layers, poses, sensed, body, body_p, heading_scale, out, jac, lag_off):
+    """Pair ``idx`` (model ``idx // K``, scene ``idx % K``) of :func:`onestep_jacobian_kernel`."""
     n_k = poses.shape[0]
     n_t = poses.shape[1] - 1
     n_tan = params.shape[1]
@@ -293,87 +311,85 @@ def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, 
     n_layers = layers.shape[0]
     width = _width(layers)
     dt, vmax, third = body_p[0], body_p[1], body_p[2]
-    sensed = observed_inputs(layers, poses, lights, traps, sensor_p, n_trap)  # inputs, cos h, sin h
-    for idx in prange(n_p * n_k):
-        p = idx // n_k
-        k = idx - p * n_k
-        w = params[p]
-        act = np.empty((2, width, n_t))  # a layer's inputs and outputs, over the steps
-        tan = np.empty((2, width, n_tan, n_t))  # and their tangents
-        off = 0
-        cur = 0
-        for l in range(n_layers - 1):
-            n_a = layers[l]
-            n_out = layers[l + 1]
-            boff = off + n_a * n_out
-            a = sensed[k] if l == 0 else act[cur]
-            z = act[0] if l == 0 else act[1 - cur]
-            ta = tan[cur]
-            tz = tan[0] if l == 0 else tan[1 - cur]
-            for j in range(n_out):
-                row = off + j * n_a
+    p = idx // n_k
+    k = idx - p * n_k
+    w = params[p]
+    act = np.empty((2, width, n_t))  # a layer's inputs and outputs, over the steps
+    tan = np.empty((2, width, n_tan, n_t))  # and their tangents
+    off = 0
+    cur = 0
+    for l in range(n_layers - 1):
+        n_a = layers[l]
+        n_out = layers[l + 1]
+        boff = off + n_a * n_out
+        a = sensed[k] if l == 0 else act[cur]
+        z = act[0] if l == 0 else act[1 - cur]
+        ta = tan[cur]
+        tz = tan[0] if l == 0 else tan[1 - cur]
+        for j in range(n_out):
+            row = off + j * n_a
+            for t in range(n_t):
+                z[j, t] = w[boff + j]
+            for q in range(n_a):
+                wq = w[row + q]
                 for t in range(n_t):
-                    z[j, t] = w[boff + j]
+                    z[j, t] += wq * a[q, t]
+            for n in range(n_tan):
+                for t in range(n_t):
+                    tz[j, n, t] = 0.0
+            if l > 0:
                 for q in range(n_a):
                     wq = w[row + q]
-                    for t in range(n_t):
-                        z[j, t] += wq * a[q, t]
-                for n in range(n_tan):
-                    for t in range(n_t):
-                        tz[j, n, t] = 0.0
-                if l > 0:
-                    for q in range(n_a):
-                        wq = w[row + q]
-                        for n in range(n_tan):
-                            for t in range(n_t):
-                                tz[j, n, t] += wq * ta[q, n, t]
-                for q in range(n_a):
-                    for t in range(n_t):
-                        tz[j, row + q, t] += a[q, t]
-                for t in range(n_t):
-                    tz[j, boff + j, t] += 1.0
-                for t in range(n_t):
-                    s = z[j, t]
-                    z[j, t] = TWO_OVER_PI * atan(s)
-                    f = TWO_OVER_PI / (1.0 + s * s)
                     for n in range(n_tan):
-                        tz[j, n, t] *= f
-            off = boff + n_out
-            cur = 0 if l == 0 else 1 - cur
-        o = act[cur]
-        to = tan[cur]
-        if lag_off >= 0:  # the motor state and its tangents, carried along the steps (:func:`_lagged_d`)
-            a0 = _lag(w, lag_off, 0)
-            a1 = _lag(w, lag_off, 1)
-            s0 = _lag_slope(w, lag_off, 0)
-            s1 = _lag_slope(w, lag_off, 1)
-            st = np.zeros((2, n_tan))
-            m0 = 0.0
-            m1 = 0.0
+                        for t in range(n_t):
+                            tz[j, n, t] += wq * ta[q, n, t]
+            for q in range(n_a):
+                for t in range(n_t):
+                    tz[j, row + q, t] += a[q, t]
             for t in range(n_t):
+                tz[j, boff + j, t] += 1.0
+            for t in range(n_t):
+                s = z[j, t]
+                z[j, t] = TWO_OVER_PI * atan(s)
+                f = TWO_OVER_PI / (1.0 + s * s)
                 for n in range(n_tan):
-                    st[0, n] = a0 * st[0, n] + (1.0 - a0) * to[0, n, t]
-                    st[1, n] = a1 * st[1, n] + (1.0 - a1) * to[1, n, t]
-                st[0, lag_off] += (m0 - o[0, t]) * s0
-                st[1, lag_off + 1] += (m1 - o[1, t]) * s1
-                m0 = a0 * m0 + (1.0 - a0) * o[0, t]
-                m1 = a1 * m1 + (1.0 - a1) * o[1, t]
-                o[0, t] = m0
-                o[1, t] = m1
-                for n in range(n_tan):
-                    to[0, n, t] = st[0, n]
-                    to[1, n, t] = st[1, n]
+                    tz[j, n, t] *= f
+        off = boff + n_out
+        cur = 0 if l == 0 else 1 - cur
+    o = act[cur]
+    to = tan[cur]
+    if lag_off >= 0:  # the motor state and its tangents, carried along the steps (:func:`_lagged_d`)
+        a0 = _lag(w, lag_off, 0)
+        a1 = _lag(w, lag_off, 1)
+        s0 = _lag_slope(w, lag_off, 0)
+        s1 = _lag_slope(w, lag_off, 1)
+        st = np.zeros((2, n_tan))
+        m0 = 0.0
+        m1 = 0.0
         for t in range(n_t):
-            v, turn = _body_step(body, dt, vmax, third, o[0, t], o[1, t])
-            cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, o[0, t], o[1, t])
-            ch = sensed[k, n_in, t]
-            sh = sensed[k, n_in + 1, t]
             for n in range(n_tan):
-                dv = cv0 * to[0, n, t] + cv1 * to[1, n, t]
-                jac[p, k, t, 0, n] = dt * dv * ch
-                jac[p, k, t, 1, n] = dt * dv * sh
-                jac[p, k, t, 2, n] = heading_scale * (ct0 * to[0, n, t] + ct1 * to[1, n, t])
-            _residual(out, p, k, t, poses, v, turn, dt, ch, sh, heading_scale)
+                st[0, n] = a0 * st[0, n] + (1.0 - a0) * to[0, n, t]
+                st[1, n] = a1 * st[1, n] + (1.0 - a1) * to[1, n, t]
+            st[0, lag_off] += (m0 - o[0, t]) * s0
+            st[1, lag_off + 1] += (m1 - o[1, t]) * s1
+            m0 = a0 * m0 + (1.0 - a0) * o[0, t]
+            m1 = a1 * m1 + (1.0 - a1) * o[1, t]
+            o[0, t] = m0
+            o[1, t] = m1
+            for n in range(n_tan):
+                to[0, n, t] = st[0, n]
+                to[1, n, t] = st[1, n]
+    for t in range(n_t):
+        v, turn = _body_step(body, dt, vmax, third, o[0, t], o[1, t])
+        cv0, cv1, ct0, ct1 = _body_d(body, dt, vmax, third, o[0, t], o[1, t])
+        ch = sensed[k, n_in, t]
+        sh = sensed[k, n_in + 1, t]
+        for n in range(n_tan):
+            dv = cv0 * to[0, n, t] + cv1 * to[1, n, t]
+            jac[p, k, t, 0, n] = dt * dv * ch
+            jac[p, k, t, 1, n] = dt * dv * sh
+            jac[p, k, t, 2, n] = heading_scale * (ct0 * to[0, n, t] + ct1 * to[1, n, t])
+        _residual(out, p, k, t, poses, v, turn, dt, ch, sh, heading_scale)
 
 
 def _args(world: World, params: np.ndarray, layers: Sequence[int]):
@@ -397,6 +413,7 @@ def rollout_jacobian(
     steps = world.steps if steps is None else int(steps)
     out = np.empty((params.shape[0], len(scene), steps + 1, 3))
     jac = np.empty((params.shape[0], len(scene), steps + 1, 2, params.shape[1]))
+    precompile.wait("rollout_jacobian")
     rollout_jacobian_kernel(params, lay, np.ascontiguousarray(scene.lights), np.ascontiguousarray(scene.traps),
                             np.ascontiguousarray(scene.starts), body, body_p, sensor_p, n_trap, steps, out, jac,
                             lag_off)
@@ -416,6 +433,7 @@ def onestep_jacobian(
     n_t = traj.shape[1] - 1
     out = np.empty((params.shape[0], len(scene), n_t, 3))
     jac = np.empty((params.shape[0], len(scene), n_t, 3, params.shape[1]))
+    precompile.wait("onestep_jacobian")
     onestep_jacobian_kernel(params, lay, np.ascontiguousarray(traj, dtype=np.float64),
                             np.ascontiguousarray(scene.lights), np.ascontiguousarray(scene.traps), body, body_p,
                             sensor_p, n_trap, float(heading_scale), out, jac, lag_off)

@@ -93,6 +93,9 @@ class Strategy(ABC):
     budget_unit: ClassVar[str] = "generation"
     #: restart islands whose best is ``restart_ratio`` times worse than the best island's
     restarts: ClassVar[bool] = False
+    #: compiled kernels the search calls besides the rollout and the bank distance
+    #: (:data:`robotom.precompile.DISPATCHERS`), compiled on a second core on a fresh machine
+    kernels: ClassVar[tuple[str, ...]] = ()
 
     # -- configuration -----------------------------------------------------
     def preset(self) -> dict[str, Any]:

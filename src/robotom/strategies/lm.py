@@ -110,6 +110,7 @@ def iterate(
 
 class LMStrategy(Strategy):
     name = "lm"
+    kernels = ("onestep", "onestep_jacobian")
     description = "Levenberg-Marquardt on one-step residuals from five starts"
     budget_unit = "iteration"
     restarts = True

@@ -105,6 +105,7 @@ def race_size(starts: int, phases: int) -> int:
 
 class OEStrategy(LMStrategy):
     name = "oe"
+    kernels = ("rollout_jacobian",)
     description = "output error: Levenberg-Marquardt on free-running positions against the track, racing starts"
 
     def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
