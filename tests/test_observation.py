@@ -147,3 +147,22 @@ def test_output_error_sees_through_tracking_noise_where_one_step_residuals_do_no
         extent = out.report["heldout"]["path_extent"]
     assert errors["oe"] < 0.5 * errors["lm"], errors
     assert errors["oe"] < 0.1 * extent, errors
+
+
+@pytest.mark.slow
+def test_warm_starts_from_the_smoothed_track_find_what_random_starts_miss():
+    # The hand-written e-puck seeker at 0.5 cm, positions only: a network fits it (lm on exact
+    # poses: 0.18 cm), but none of oe's random starts reaches that basin; oe-warm's one-step fits
+    # to the smoothed track do, and its race keeps them.
+    from robotom.config import configure
+
+    world = make_world("epuck")
+    actor = load_actor("robotom.braitenberg:epuck_seeker", world)
+    base = observing(scale_config("quick", "epuck"), positions_only=True, position_noise=0.5)
+    errors = {}
+    for strategy in ("oe", "oe-warm"):
+        out = observe(world, actor, 0, configure(base, strategy))
+        errors[strategy] = out.report["heldout"]["tom_single"]["mean"]
+        extent = out.report["heldout"]["path_extent"]
+    assert errors["oe-warm"] < 0.5 * errors["oe"], errors
+    assert errors["oe-warm"] < 0.1 * extent, errors

@@ -11,7 +11,8 @@ they would a world::
     from robotom.strategies import register_strategy
     register_strategy(MyStrategy())   # then ObserverConfig(strategy="mine")
 
-Built in: ``lm`` (the default), ``oe`` (output error), ``paper``, ``islands``, ``restarts``, ``cmaes``.
+Built in: ``lm`` (the default), ``oe`` (output error), ``oe-warm`` (output error with warm
+starts from the smoothed track), ``paper``, ``islands``, ``restarts``, ``cmaes``.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from .cmaes import CMAConfig, CMAStrategy
 from .islands import IslandsStrategy
 from .lm import LMStrategy
 from .oe import OEStrategy
+from .oe_warm import OEWarmStrategy
 from .paper import PaperStrategy
 from .restarts import RestartsStrategy
 
@@ -56,7 +58,7 @@ def strategy_names() -> tuple[str, ...]:
     return tuple(STRATEGIES)
 
 
-for _s in (LMStrategy(), OEStrategy(), RestartsStrategy(), IslandsStrategy(), PaperStrategy(), CMAStrategy()):
+for _s in (LMStrategy(), OEStrategy(), OEWarmStrategy(), RestartsStrategy(), IslandsStrategy(), PaperStrategy(), CMAStrategy()):
     register_strategy(_s)
 
 __all__ = [

@@ -1,0 +1,108 @@
+"""``oe-warm``: ``oe``'s race of random starts, joined by warm starts fitted to the smoothed track.
+
+``oe`` (:mod:`robotom.strategies.oe`) fits free-running positions to the
+track from random starts, and where no start reaches the basin of a good
+model it fails although one exists. The hand-written e-puck seeker
+(:func:`robotom.braitenberg.epuck_seeker`) seen at 0.5 cm is the clearest
+case: ``lm`` fits it to 0.18 cm from exact poses, and that model fits the
+noisy track at the noise's level (0.67 cm per frame), where the best of
+``oe``'s races ends at 6.3 cm (seed 0; 5 of 20 seeds succeed).
+
+Each island here also carries :data:`WARM` models that Levenberg-Marquardt
+fits to *one-step* residuals on the bank's track smoothed by
+:func:`robotom.smoothing.smooth_track` (poses and headings from a quadratic
+fitted over a few steps): the one-step landscape has none of the free
+run's local minima, and smoothing removes most of the noise that biases a
+one-step fit. Every estimation phase the warm models take ``budget``
+one-step iterations on the grown bank, and a copy of each joins the
+island's race on the island's horizon; the race keeps its better half as
+in ``oe``, so a warm start that does not fit the positions (the smoother
+is poor where an actor turns fast or drives backwards) is dropped like any
+random one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..lm import lm_iterate
+from ..smoothing import smooth_track
+from .base import Bank, Problem
+from .lm import LMIsland, onestep_jacobian_fn, onestep_residual_fn, random_starts
+from .oe import OEIsland, OEStrategy
+
+#: warm models per island
+WARM = 4
+
+
+@dataclass(frozen=True)
+class OEWarmIsland(OEIsland):
+    """An ``oe`` island and its warm models (fitted one step at a time to the smoothed track)."""
+
+    warm: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  #: (WARM, N_w)
+    warm_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))  #: (WARM,)
+
+
+class OEWarmStrategy(OEStrategy):
+    name = "oe-warm"
+    kernels = ("onestep", "onestep_jacobian", "rollout_jacobian")
+    description = "oe's race joined by warm starts fitted one step at a time to the smoothed track"
+
+    def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
+        # the race with its warm copies, and the warm models' one-step fits (cheaper than free runs)
+        return super().evaluations_per_unit(config, n_weights) * (1.0 + WARM / max(1, config.oe_starts)) + WARM
+
+    def init_island(self, problem: Problem, rng: np.random.Generator) -> OEWarmIsland:
+        base = super().init_island(problem, rng)
+        damping = float(problem.config.lm.init_damping)
+        return OEWarmIsland(base.weights, base.damping, pool=base.pool, pool_damping=base.pool_damping,
+                            warm=random_starts(problem, rng, WARM), warm_damping=np.full(WARM, damping))
+
+    def estimate(
+        self,
+        problem: Problem,
+        islands: Sequence[LMIsland],
+        bank: Bank,
+        budget: int,
+        rng: np.random.Generator,
+        trace: list[float] | None = None,
+    ) -> list[LMIsland]:
+        """One-step iterations of the warm models on the smoothed bank, then ``oe``'s race with a
+        copy of them in it (no randomness inside)."""
+        warm = [s.warm if isinstance(s, OEWarmIsland) and s.warm.size else np.zeros((0, s.weights.size))
+                for s in islands]
+        warm_d = [s.warm_damping if isinstance(s, OEWarmIsland) and s.warm.size else np.zeros(0) for s in islands]
+        sizes = [w.shape[0] for w in warm]
+        params, damping = np.concatenate(warm), np.concatenate(warm_d)
+        if budget > 0 and params.shape[0]:
+            smoothed = smooth_track(bank.traj)
+            params, damping, _ = lm_iterate(params, damping, onestep_residual_fn(problem, bank, smoothed), budget,
+                                            problem.config.lm,
+                                            jacobian_fn=onestep_jacobian_fn(problem, bank, smoothed))
+        cuts = np.cumsum([0, *sizes])
+        warm = [params[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
+        warm_d = [damping[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
+        init = float(problem.config.lm.init_damping)
+        raced = []
+        for s, w in zip(islands, warm):
+            pool = s.pool if isinstance(s, OEIsland) and s.pool.shape[0] else s.weights[None]
+            pool_d = s.pool_damping if isinstance(s, OEIsland) and s.pool.shape[0] else np.array([s.damping])
+            raced.append(OEIsland(s.weights, s.damping, s.fitness, s.phases, pool=np.concatenate([pool, w]),
+                                  pool_damping=np.concatenate([pool_d, np.full(w.shape[0], init)])))
+        out = super().estimate(problem, raced, bank, budget, rng, trace)
+        return [OEWarmIsland(o.weights, o.damping, o.fitness, o.phases, pool=o.pool, pool_damping=o.pool_damping,
+                             warm=w, warm_damping=d) for o, w, d in zip(out, warm, warm_d)]
+
+    def to_arrays(self, island: OEWarmIsland) -> dict[str, np.ndarray]:
+        return {**super().to_arrays(island), "warm": island.warm, "warm_damping": island.warm_damping}
+
+    def from_arrays(self, arrays: dict[str, np.ndarray]) -> OEWarmIsland:
+        base = super().from_arrays(arrays)
+        warm = np.asarray(arrays.get("warm", np.zeros((0, 0))), dtype=np.float64)
+        return OEWarmIsland(base.weights, base.damping, base.fitness, base.phases, pool=base.pool,
+                            pool_damping=base.pool_damping,
+                            warm=warm.reshape(-1, base.weights.size) if warm.size else np.zeros((0, 0)),
+                            warm_damping=np.asarray(arrays.get("warm_damping", np.zeros(0)), dtype=np.float64))

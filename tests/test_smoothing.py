@@ -1,0 +1,58 @@
+"""Smoothing a tracked path (src/robotom/smoothing.py)."""
+
+import numpy as np
+import pytest
+
+from robotom.errors import RobotomError
+from robotom.observation import ObservationConfig, observe_track
+from robotom.smoothing import smooth_track
+
+
+def _arc(steps=150, radius=20.0, turn=0.01):
+    """A slow spiral like an e-puck's: positions and the heading of travel at every step."""
+    t = np.arange(steps + 1)
+    a = turn * t
+    r = radius * (1 - 0.002 * t)
+    x, y = r * np.sin(a), radius - r * np.cos(a)
+    h = np.arctan2(np.gradient(y), np.gradient(x))
+    return np.stack([x, y, h], axis=-1)[None]
+
+
+def test_a_smooth_path_comes_back_with_its_heading():
+    poses = _arc()
+    got = smooth_track(poses)
+    assert np.abs(got[..., :2] - poses[..., :2]).max() < 1e-3
+    dh = np.angle(np.exp(1j * (got[..., 2] - poses[..., 2])))
+    assert np.abs(dh[:, 1:-1]).max() < 1e-3  # (the ends are one-sided)
+
+
+def test_tracking_noise_is_smoothed_away_and_the_heading_inferred():
+    poses = _arc()
+    rng = np.random.default_rng(0)
+    track = observe_track(poses, ObservationConfig(position_noise=0.5, positions_only=True), 1.0, rng)
+    assert np.isnan(track[:, 1:, 2]).all()  # no heading reported after the known start
+    got = smooth_track(track)
+    raw = np.sqrt(((track[..., :2] - poses[..., :2]) ** 2).sum(-1)).mean()
+    smoothed = np.sqrt(((got[..., :2] - poses[..., :2]) ** 2).sum(-1)).mean()
+    assert smoothed < 0.5 * raw, (smoothed, raw)
+    dh = np.abs(np.angle(np.exp(1j * (got[..., 2] - poses[..., 2]))))
+    assert np.median(dh) < 0.2  # where consecutive positions (0.2 cm apart, 0.5 cm noise) say nothing
+    step = np.diff(track[..., :2], axis=1)
+    naive = np.abs(np.angle(np.exp(1j * (np.arctan2(step[..., 1], step[..., 0]) - poses[:, :-1, 2]))))
+    assert np.median(naive) > 3 * np.median(dh)
+
+
+def test_unreported_frames_are_filled_from_the_reported_ones():
+    poses = _arc()
+    track = poses.copy()
+    track[:, 1::3] = np.nan  # every third frame missing, heading too
+    track[..., 2] = np.nan
+    got = smooth_track(track)
+    assert np.isfinite(got).all()
+    assert np.abs(got[..., :2] - poses[..., :2]).max() < 1e-3
+
+
+@pytest.mark.parametrize("track", [np.zeros((4, 3)), np.full((1, 3, 3), np.nan), np.zeros((1, 10, 2))])
+def test_what_cannot_be_smoothed_is_a_clear_error(track):
+    with pytest.raises(RobotomError):
+        smooth_track(track)
