@@ -56,3 +56,13 @@ def test_unreported_frames_are_filled_from_the_reported_ones():
 def test_what_cannot_be_smoothed_is_a_clear_error(track):
     with pytest.raises(RobotomError):
         smooth_track(track)
+
+
+def test_oe_warm_races_on_when_a_track_is_too_sparse_to_smooth():
+    from robotom.strategies.oe_warm import smoothable
+
+    sparse = np.full((2, 30, 3), np.nan)
+    sparse[:, 0] = 0.0
+    sparse[:, ::10, :2] = np.arange(3)[:, None]  # three reported frames: no quadratic to trust
+    assert smoothable(sparse) is None
+    assert smoothable(_arc()) is not None

@@ -28,6 +28,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..errors import RobotomError
 from ..lm import lm_iterate
 from ..smoothing import smooth_track
 from .base import Bank, Problem
@@ -44,6 +45,15 @@ class OEWarmIsland(OEIsland):
 
     warm: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  #: (WARM, N_w)
     warm_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))  #: (WARM,)
+
+
+def smoothable(track: np.ndarray) -> np.ndarray | None:
+    """The smoothed track, or ``None`` where a trajectory has too few reported frames to smooth
+    (then the warm models wait for the next phase and race as they are)."""
+    try:
+        return smooth_track(track)
+    except RobotomError:
+        return None
 
 
 class OEWarmStrategy(OEStrategy):
@@ -77,8 +87,8 @@ class OEWarmStrategy(OEStrategy):
         warm_d = [s.warm_damping if isinstance(s, OEWarmIsland) and s.warm.size else np.zeros(0) for s in islands]
         sizes = [w.shape[0] for w in warm]
         params, damping = np.concatenate(warm), np.concatenate(warm_d)
-        if budget > 0 and params.shape[0]:
-            smoothed = smooth_track(bank.traj)
+        smoothed = smoothable(bank.traj)
+        if budget > 0 and params.shape[0] and smoothed is not None:
             params, damping, _ = lm_iterate(params, damping, onestep_residual_fn(problem, bank, smoothed), budget,
                                             problem.config.lm,
                                             jacobian_fn=onestep_jacobian_fn(problem, bank, smoothed))
