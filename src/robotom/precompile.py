@@ -56,8 +56,10 @@ def _tiny_problem():
     return world, layers, params, scene
 
 
-def _call(name: str) -> None:
-    """Call kernel ``name`` once on a tiny problem (compiling it, or loading it from the cache)."""
+def compile_now(name: str) -> None:
+    """Call kernel ``name`` (a key of :data:`DISPATCHERS`) once on a tiny problem: Numba compiles
+    it, or loads it from the cache. It times a kernel's compilation, in a fresh process with an
+    empty ``NUMBA_CACHE_DIR`` (README, "Speed")."""
     import numpy as np
 
     from . import rollout, tangents
@@ -160,8 +162,8 @@ def ensure(names: Iterable[str]) -> None:
     if all(cached(n) for n in ("rollout", "distance", *names)):
         return
     start(names)
-    _call("rollout")
-    _call("distance")
+    compile_now("rollout")
+    compile_now("distance")
     finish()
 
 
@@ -169,7 +171,7 @@ def _main(argv: list[str]) -> int:
     for name in argv:
         if name not in DISPATCHERS:
             return 2
-        _call(name)
+        compile_now(name)
         print(name, flush=True)
     return 0
 
