@@ -299,8 +299,14 @@ def test_rollout_blocks_cover_every_pair_and_share_out_evenly(n_pairs, n_threads
     n_blocks = -(-n_pairs // lanes)
     assert 8 <= lanes <= max(8, kernels.BLOCK) and lanes % 8 == 0
     assert n_blocks * lanes >= n_pairs > (n_blocks - 1) * lanes  # every pair, no empty block
-    if n_pairs >= 8 * n_threads:  # then no thread is left without a block, nor given one more than another
-        assert n_blocks % n_threads == 0 or n_blocks * lanes - n_pairs < lanes
+
+
+
+@pytest.mark.parametrize("n_lights", [1, 2, 4, 12, 20])
+def test_the_observers_banks_share_out_evenly_on_two_threads(n_lights):
+    # 40 candidates (the observer's islands x starts) on a bank of K lights: no thread waits
+    lanes = kernels._lanes(40 * n_lights, 2)
+    assert -(-40 * n_lights // lanes) % 2 == 0
 
 
 @pytest.mark.parametrize("name", ["car-trap", "epuck"])

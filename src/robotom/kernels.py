@@ -220,9 +220,11 @@ def _advance_lanes(body, st, o, dt, vmax, third):
 
 @njit(cache=True, error_model="numpy")
 def _lanes(n_pairs, n_threads):
-    """Pairs per block of :func:`rollout_kernel`: at most :data:`BLOCK`, a multiple of 8 lanes,
-    and a number of blocks that is a multiple of the threads, so that none waits for a last
-    block (40 candidates on 12 lights with two threads: 12 blocks of 40; on one light, 2 of 24)."""
+    """Pairs per block of :func:`rollout_kernel`: at most :data:`BLOCK`, a multiple of 8 lanes
+    (whole vectors), and as many blocks as a multiple of the threads where that rounding allows,
+    so that no thread waits for a last block (40 candidates on an even number of lights with two
+    threads: one block of 40 per light; on one light, 2 of 24; on an odd number from 5 on, the
+    rounding leaves one block over: lanes that are not whole vectors were measured slower)."""
     n_blocks = (n_pairs + BLOCK - 1) // BLOCK
     n_blocks = ((n_blocks + n_threads - 1) // n_threads) * n_threads
     per = (n_pairs + n_blocks - 1) // n_blocks

@@ -98,6 +98,14 @@ class OEIsland(LMIsland):
     pool_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))  #: (S,) their dampings
 
 
+def racers(island: LMIsland) -> tuple[np.ndarray, np.ndarray]:
+    """The starts still in an island's race and their dampings (the island's model alone once
+    its race is over)."""
+    if isinstance(island, OEIsland) and island.pool.shape[0]:
+        return island.pool, island.pool_damping
+    return island.weights[None], np.array([island.damping])
+
+
 def race_size(starts: int, phases: int) -> int:
     """Starts left in an island's race after ``phases`` phases: halved each stage, at least 1."""
     return max(1, starts >> phases)
@@ -132,8 +140,7 @@ class OEStrategy(LMStrategy):
         of the island's stage; then each race keeps its better half (no randomness inside)."""
         steps = bank.traj.shape[1] - 1
         starts = problem.config.oe_starts
-        pools = [s.pool if s.pool.shape[0] else s.weights[None] for s in islands]
-        dampings = [s.pool_damping if s.pool.shape[0] else np.array([s.damping]) for s in islands]
+        pools, dampings = zip(*(racers(s) for s in islands))
         owner = np.concatenate([np.full(p.shape[0], i) for i, p in enumerate(pools)])
         params, damping = np.concatenate(pools), np.concatenate(dampings)
         # each island's horizon grows with the phases it has done (:data:`HORIZON_STAGES`)

@@ -33,7 +33,7 @@ from ..lm import lm_iterate
 from ..smoothing import smooth_track
 from .base import Bank, Problem
 from .lm import LMIsland, onestep_jacobian_fn, onestep_residual_fn, random_starts
-from .oe import OEIsland, OEStrategy
+from .oe import OEIsland, OEStrategy, racers
 
 #: warm models per island
 WARM = 4
@@ -82,13 +82,10 @@ class OEWarmStrategy(OEStrategy):
     ) -> list[LMIsland]:
         """One-step iterations of the warm models on the smoothed bank, then ``oe``'s race with a
         copy of them in it (no randomness inside)."""
-        warm = [s.warm if isinstance(s, OEWarmIsland) and s.warm.size else np.zeros((0, s.weights.size))
-                for s in islands]
-        warm_d = [s.warm_damping if isinstance(s, OEWarmIsland) and s.warm.size else np.zeros(0) for s in islands]
-        sizes = [w.shape[0] for w in warm]
-        params, damping = np.concatenate(warm), np.concatenate(warm_d)
-        smoothed = smoothable(bank.traj)
-        if budget > 0 and params.shape[0] and smoothed is not None:
+        sizes = [s.warm.shape[0] for s in islands]  # (every island of this strategy is an OEWarmIsland)
+        params, damping = np.concatenate([s.warm for s in islands]), np.concatenate([s.warm_damping for s in islands])
+        smoothed = smoothable(bank.traj) if budget > 0 and params.shape[0] else None
+        if smoothed is not None:
             params, damping, _ = lm_iterate(params, damping, onestep_residual_fn(problem, bank, smoothed), budget,
                                             problem.config.lm,
                                             jacobian_fn=onestep_jacobian_fn(problem, bank, smoothed))
@@ -98,8 +95,7 @@ class OEWarmStrategy(OEStrategy):
         init = float(problem.config.lm.init_damping)
         raced = []
         for s, w in zip(islands, warm):
-            pool = s.pool if isinstance(s, OEIsland) and s.pool.shape[0] else s.weights[None]
-            pool_d = s.pool_damping if isinstance(s, OEIsland) and s.pool.shape[0] else np.array([s.damping])
+            pool, pool_d = racers(s)
             raced.append(OEIsland(s.weights, s.damping, s.fitness, s.phases, pool=np.concatenate([pool, w]),
                                   pool_damping=np.concatenate([pool_d, np.full(w.shape[0], init)])))
         out = super().estimate(problem, raced, bank, budget, rng, trace)
@@ -114,5 +110,5 @@ class OEWarmStrategy(OEStrategy):
         warm = np.asarray(arrays.get("warm", np.zeros((0, 0))), dtype=np.float64)
         return OEWarmIsland(base.weights, base.damping, base.fitness, base.phases, pool=base.pool,
                             pool_damping=base.pool_damping,
-                            warm=warm.reshape(-1, base.weights.size) if warm.size else np.zeros((0, 0)),
+                            warm=warm.reshape(-1, base.weights.size),
                             warm_damping=np.asarray(arrays.get("warm_damping", np.zeros(0)), dtype=np.float64))
