@@ -125,7 +125,7 @@ def test_fit_recovers_an_actor_from_noisy_positions_only_tracks(tmp_path, learne
     assert r.exit_code == 0, r.output
     report = json.loads((tmp_path / "fit" / "report.json").read_text())
     assert report["command"] == "fit" and report["tracks"]["trajectories"] == 8 and not report["tracks"]["headings"]
-    assert report["config"]["observer"]["strategy"] == "oe"
+    assert report["config"]["observer"]["strategy"] == "oe-warm"
     # on the tracks themselves the fit is at the noise's level (mean distance of 2-D noise: 0.63 cm)
     assert report["fit"]["tom_single"]["mean"] < 1.0 < report["fit"]["straight_line"]["mean"]
     model = Controller.load(tmp_path / "fit" / "models" / "best.json", world)

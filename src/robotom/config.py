@@ -124,11 +124,11 @@ def embodied(
 
 
 #: the strategy used when none is named and the observer does not see exact poses
-NOISY_DEFAULT_STRATEGY = "oe"
+NOISY_DEFAULT_STRATEGY = "oe-warm"
 
 
 def strategy_for(strategy: str | None, observation: ObservationConfig) -> str | None:
-    """The strategy named, or, when none is, ``oe`` for an observation that is not exact
+    """The strategy named, or, when none is, ``oe-warm`` for an observation that is not exact
     (``lm``'s one-step fit is exact on exact poses and biased on noisy ones); None: the default."""
     if strategy is None and not observation.exact:
         return NOISY_DEFAULT_STRATEGY
