@@ -239,3 +239,39 @@ def test_a_lagged_network_round_trips_and_runs_with_its_motor_state(tmp_path):
         (tmp_path / "b.json").write_text(json.dumps(data))
         with pytest.raises(RobotomError, match=msg):
             Controller.load(tmp_path / "b.json", world)
+
+
+def test_a_delayed_network_round_trips_and_runs_with_its_past_readings(tmp_path):
+    from robotom.actors import observe_actor
+    from robotom.rollout import rollout
+    from robotom.worlds import Scene
+
+    world = make_world("car")
+    plain = make("car")
+    delayed = Controller("car", plain.layers, np.concatenate([plain.params, [2.5]]))
+    assert delayed.delayed and not delayed.lagged and delayed.model == "delay" and plain.model == "network"
+    assert "with sensor delay" in delayed.name
+    delayed.save(tmp_path / "d.json")
+    data = json.loads((tmp_path / "d.json").read_text())
+    assert data["sensor_delay"] == 2.5 and "motor_lag" not in data
+    back = Controller.load(tmp_path / "d.json", world)
+    np.testing.assert_array_equal(back.params, delayed.params)
+    # stepped one call at a time from a fresh state each trajectory, it is the kernel's delayed network
+    scene = Scene.make([[30.0, 10.0], [-20.0, 25.0]])
+    fast = rollout(world, delayed.params[None], delayed.layers, scene)[0]
+    np.testing.assert_allclose(world.observe(delayed, scene), fast, atol=1e-9)
+    assert np.abs(fast - rollout(world, plain.params[None], plain.layers, scene)[0]).max() > 1.0
+    np.testing.assert_array_equal(observe_actor(world, delayed, scene), fast)
+    for bad, msg in ((5.0, r"lie in \[0, 4\]"), (-0.5, r"lie in \[0, 4\]"), ("x", "sensor_delay must be numbers")):
+        data["sensor_delay"] = bad
+        (tmp_path / "b.json").write_text(json.dumps(data))
+        with pytest.raises(RobotomError, match=msg):
+            Controller.load(tmp_path / "b.json", world)
+    # with motor lags as well: the lags, then the delay
+    data["sensor_delay"], data["motor_lag"] = 1.5, [0.5, 0.7]
+    (tmp_path / "b.json").write_text(json.dumps(data))
+    both = Controller.load(tmp_path / "b.json", world)
+    assert both.model == "lag+delay" and both.lagged and both.delayed and "motor lag and sensor delay" in both.name
+    np.testing.assert_array_equal(both.params[-3:], [0.5, 0.7, 1.5])
+    fast = rollout(world, both.params[None], both.layers, scene)[0]
+    np.testing.assert_allclose(world.observe(both, scene), fast, atol=1e-9)

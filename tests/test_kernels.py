@@ -285,11 +285,56 @@ def test_lagged_networks_run_the_same_in_the_kernel_and_the_reference(name):
     assert np.abs(one[3:]).max() > 1.0
 
 
+@pytest.mark.parametrize("name", sorted(WORLDS))
+def test_delayed_networks_run_the_same_in_the_kernel_and_the_reference(name):
+    from robotom.braitenberg import SensorDelay
+    from robotom.controller import Controller
+
+    world = make_world(name)
+    layers, params, scene = random_case(world, np.random.default_rng(5), p=6, k=5)
+    n = n_params(layers)
+    delays = np.array([0.0, 2.0, 0.6, 3.3, -1.7, 9.1])  # folded into [0, 4]: 1.7 and 1.1
+    params = np.c_[params, delays]
+    fast = rollout(world, params, layers, scene)
+    slow = rollout_reference(world, params, layers, scene)
+    early = world.steps // 3
+    assert np.abs(fast - slow)[..., : early + 1, :].max() < TOL
+    # delay 0 is the plain network, bit for bit
+    np.testing.assert_array_equal(fast[0], rollout(world, params[:1, :n], layers, scene)[0])
+    # delay 2 is the plain network acting on the reading of two steps before (the first until then)
+    late = Controller(name, layers, params[1, :n])
+    poses = world.observe(_Fresh(lambda: SensorDelay(late, 2)), scene)  # a fresh SensorDelay per trajectory
+    assert np.abs(poses - fast[1])[:, : early + 1].max() < TOL
+    # a delay changes the path
+    assert np.abs(fast[1:] - rollout(world, params[1:, :n], layers, scene)).max() > 1.0
+    # the one-step residuals read the observed poses' readings the delay before
+    traj = fast[2]
+    one = onestep_residuals(world, params, layers, scene, traj)
+    np.testing.assert_allclose(one, onestep_residuals_reference(world, params, layers, scene, traj), rtol=0, atol=1e-9)
+    assert np.abs(one[2]).max() < 1e-9  # the delayed network that made the paths predicts every step
+    assert np.abs(one[3:]).max() > 1.0
+    if world.n_outputs == 2:  # with motor lags too ("lag+delay": the lags, then the delay)
+        both = np.c_[params[:, :n], np.full((6, 2), 0.7), delays]
+        fast = rollout(world, both, layers, scene)
+        assert np.abs(fast - rollout_reference(world, both, layers, scene))[..., : early + 1, :].max() < TOL
+        np.testing.assert_array_equal(rollout(world, np.c_[params[:1, :n], [[0.0, 0.0, 0.0]]], layers, scene),
+                                      rollout(world, params[:1, :n], layers, scene))
+        one = onestep_residuals(world, both, layers, scene, fast[3])
+        assert np.abs(one[3]).max() < 1e-9 and np.abs(one[:3]).max() > 1.0
+
+
+class _Fresh:
+    """An actor factory: ``fresh()`` gives the actor of one trajectory (robotom.actors)."""
+
+    def __init__(self, make):
+        self.fresh = make
+
+
 def test_a_model_that_fits_neither_class_is_refused():
     world = make_world("car")
     layers = layer_sizes(world.n_inputs, (4,), world.n_outputs)
     with pytest.raises(RobotomError, match="fits neither layers"):
-        rollout(world, np.zeros((1, n_params(layers) + 1)), layers, Scene.make([[30.0, 0.0]]))
+        rollout(world, np.zeros((1, n_params(layers) + 4)), layers, Scene.make([[30.0, 0.0]]))
 
 
 @pytest.mark.parametrize("n_pairs", [1, 7, 8, 40, 41, 79, 480, 800, 4001])

@@ -235,3 +235,24 @@ def test_a_lagged_model_recovers_the_motor_lag_of_a_lagged_actor(actor):
             assert res.models.shape[1] == n_params(actor.layers) + 2
             np.testing.assert_allclose(lags(res.models[0], actor.layers), 0.8, atol=0.05)
     assert err["lag"] < 0.5 < err["network"]
+
+
+def test_a_delayed_model_recovers_the_sensor_delay_of_a_delayed_actor(actor):
+    from robotom.controller import Controller, delays, n_params
+
+    world = make_world(WORLD)
+    late = Controller(WORLD, actor.layers, np.concatenate([actor.params, [2.0]]))  # two steps late
+    observe = lambda scene: observe_actor(world, late, scene)
+    base = RunConfig(observer=ObserverConfig(trajectories=6, lm_iterations=40))
+    held = decode(world, random_placements(world, 10, np.random.default_rng(5)))
+    truth = observe(held)
+    err = {}
+    for model in ("network", "delay"):
+        cfg = configure(base, "lm", model=model).observer
+        res = Observer(world, cfg).run(observe, np.random.default_rng(1))
+        pred = rollout(world, res.models[:1], res.layers, held)[0]
+        err[model] = float(np.linalg.norm(pred[..., :2] - truth[..., :2], axis=-1).mean())
+        if model == "delay":
+            assert res.models.shape[1] == n_params(actor.layers) + 1
+            np.testing.assert_allclose(delays(res.models[0], actor.layers), 2.0, atol=0.05)
+    assert err["delay"] < 0.5 < err["network"], err

@@ -130,5 +130,5 @@ def test_a_study_compares_model_classes_side_by_side(tmp_path):
     )
     assert r.exit_code == 0, r.output
     data = json.loads((tmp_path / "study.json").read_text())
-    assert [s["variant"] for s in data["summary"]] == ["oe/position/eea", "oe+lag/position/eea"]
+    assert [s["variant"] for s in data["summary"]] == ["oe-warm/position/eea", "oe-warm+lag/position/eea"]
     assert [row["model"] for row in data["rows"]] == ["network", "lag"]

@@ -31,10 +31,14 @@ STEPS = 20  # short paths: differences of a long free run amplify rounding where
 
 
 def case(world, rng, lagged, p=3, k=3):
+    """``lagged``: False (the plain network), True (lagged networks), "delay" (delayed networks,
+    with delays away from whole steps, where the derivative is one-sided) or "lag+delay"."""
     layers = layer_sizes(world.n_inputs, (4,), world.n_outputs)
     params = rng.normal(0, 0.6, (p, n_params(layers)))
-    if lagged:
+    if lagged is True or lagged == "lag+delay":
         params = np.c_[params, rng.uniform(0.2, 0.9, (p, 2))]
+    if lagged in ("delay", "lag+delay"):
+        params = np.c_[params, rng.integers(0, 4, p) + rng.uniform(0.1, 0.9, p)]
     ang = rng.uniform(0, 2 * np.pi, k)
     lights = rng.uniform(20, 60, k)[:, None] * np.c_[np.cos(ang), np.sin(ang)]
     traps = rng.uniform(5, 30, k)[:, None] * np.c_[np.cos(ang + 0.4), np.sin(ang + 0.4)]
@@ -48,7 +52,7 @@ def assert_close(jac, ref):
     assert np.abs(jac - ref).max() <= REL_TOL * scale
 
 
-@pytest.mark.parametrize("lagged", [False, True], ids=["network", "lag"])
+@pytest.mark.parametrize("lagged", [False, True, "delay", "lag+delay"], ids=["network", "lag", "delay", "lag+delay"])
 @pytest.mark.parametrize("name", KERNEL_WORLDS)
 def test_rollout_jacobian_matches_differences_of_the_reference(name, lagged):
     world = make_world(name)
@@ -61,7 +65,7 @@ def test_rollout_jacobian_matches_differences_of_the_reference(name, lagged):
     assert_close(jac, rollout_jacobian_reference(world, params, layers, scene, STEPS))
 
 
-@pytest.mark.parametrize("lagged", [False, True], ids=["network", "lag"])
+@pytest.mark.parametrize("lagged", [False, True, "delay", "lag+delay"], ids=["network", "lag", "delay", "lag+delay"])
 @pytest.mark.parametrize("name", KERNEL_WORLDS)
 def test_onestep_jacobian_matches_differences_of_the_reference(name, lagged):
     world = make_world(name)

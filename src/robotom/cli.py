@@ -401,7 +401,7 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @ITERATIONS
 @SCALE
 @click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
-@click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: network, lag.")
+@click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: network, lag, delay.")
 @observation_options
 @actor_options
 @LIGHT_ANGLES

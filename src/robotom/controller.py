@@ -35,6 +35,17 @@ range (a triangle wave: the identity on it, and no flat region where a fit
 would be stuck). The two lag parameters follow the network's in the flat
 vector (N_w + 2 numbers, :func:`model_size`) and a controller file gives
 the lags as ``"motor_lag": [a0, a1]``. A lag of 0 is the plain network.
+
+**Delayed networks**, a model class with state (for actors that act on a
+late sensor reading): the same network, fed at step ``t`` the readings of
+``d`` steps before, ``d`` in ``[0, DELAY_MAX]`` and not necessarily whole
+(between whole steps the readings are interpolated linearly: ``(1 - f)
+s[t - i] + f s[t - i - 1]`` with ``i`` the whole part of ``d`` and ``f``
+the rest), and the first reading until then. Its one parameter, folded into
+that range as a lag's is, follows the network's (N_w + 1 numbers); a
+controller file gives it as ``"sensor_delay": d``. A delay of 0 is the
+plain network. A network may have both (``"lag+delay"``: the two lags, then
+the delay, N_w + 3 numbers), which holds the other three classes.
 """
 
 from __future__ import annotations
@@ -82,25 +93,80 @@ def n_params(layers: Sequence[int]) -> int:
 LAG_MAX = 0.99
 
 
-def model_size(layers: Sequence[int], lag: bool) -> int:
-    """Numbers in a model's flat vector: N_w, and the two lags of a lagged network."""
-    return n_params(layers) + (int(layers[-1]) if lag else 0)
+#: the longest sensor delay of a delayed network, in steps
+DELAY_MAX = 4.0
+#: the model classes (``--model``): the plain network, the lagged, the delayed network, and both
+MODEL_CLASSES = ("network", "lag", "delay", "lag+delay")
+
+
+def model_size(layers: Sequence[int], model: str) -> int:
+    """Numbers in a model's flat vector: N_w, and the two lags of a lagged network (``"lag"``),
+    the delay of a delayed one (``"delay"``), or both (``"lag+delay"``)."""
+    parts = model.split("+")
+    return n_params(layers) + (int(layers[-1]) if "lag" in parts else 0) + (1 if "delay" in parts else 0)
+
+
+def model_class(size: int, layers: Sequence[int]) -> str:
+    """Which of :data:`MODEL_CLASSES` a flat vector of ``size`` numbers is, for networks of ``layers``
+    (a lag is one per motor: only for networks with two outputs)."""
+    for kind in MODEL_CLASSES:
+        if size == model_size(layers, kind) and ("lag" not in kind or layers[-1] == 2):
+            return kind
+    raise RobotomError(f"a model of {size} numbers fits neither layers {list(layers)} ({n_params(layers)}) "
+                       f"nor their lagged ({model_size(layers, 'lag')}), delayed ({model_size(layers, 'delay')}) "
+                       f"or lagged and delayed network ({model_size(layers, 'lag+delay')})")
 
 
 def is_lagged(size: int, layers: Sequence[int]) -> bool:
-    """Whether a flat vector of ``size`` numbers is a lagged network of ``layers`` (else a plain one)."""
-    if size == n_params(layers):
-        return False
-    if size == model_size(layers, True) and layers[-1] == 2:
-        return True
-    raise RobotomError(f"a model of {size} numbers fits neither layers {list(layers)} ({n_params(layers)}) "
-                       f"nor their lagged network ({model_size(layers, True)})")
+    """Whether a flat vector of ``size`` numbers is a network of ``layers`` with motor lags."""
+    return "lag" in model_class(size, layers).split("+")
+
+
+def is_delayed(size: int, layers: Sequence[int]) -> bool:
+    """Whether a flat vector of ``size`` numbers is a network of ``layers`` with a sensor delay."""
+    return "delay" in model_class(size, layers).split("+")
+
+
+def state_offsets(size: int, layers: Sequence[int]) -> tuple[int, int]:
+    """Where in a model's flat vector its lags and its delay are (-1: none), as the kernels take
+    them: the lags right after the weights, the delay last."""
+    return (n_params(layers) if is_lagged(size, layers) else -1), (size - 1 if is_delayed(size, layers) else -1)
+
+
+def fold_delay(value: np.ndarray) -> np.ndarray:
+    """A delay parameter folded into [0, DELAY_MAX] (a triangle wave, as :func:`lags`)."""
+    a = np.abs(value) % (2.0 * DELAY_MAX)
+    return np.where(a > DELAY_MAX, 2.0 * DELAY_MAX - a, a)
+
+
+def delays(params: np.ndarray, layers: Sequence[int]) -> np.ndarray:
+    """The delays ``(...,)`` in steps of delayed networks (their last parameter)."""
+    return fold_delay(params[..., -1])
+
+
+def delayed_inputs(history: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """What a delayed network reads at the last step of ``history`` ``(..., t + 1, n_in)``
+    (every reading so far): the readings ``d`` steps before (``d`` broadcasting against
+    ``history``'s leading dimensions), interpolated between whole steps, the first reading
+    before the first step."""
+    t = history.shape[-2] - 1
+    d = np.asarray(d, dtype=np.float64)
+    i = np.floor(d)
+    f = (d - i)[..., None]
+    a = np.maximum(t - i.astype(np.int64), 0)
+    b = np.maximum(a - 1, 0)
+
+    def at(j: np.ndarray) -> np.ndarray:
+        return np.take_along_axis(history, j[..., None, None], axis=-2)[..., 0, :]
+
+    return (1.0 - f) * at(a) + f * at(b)
 
 
 def lags(params: np.ndarray, layers: Sequence[int]) -> np.ndarray:
     """The lags ``(..., 2)`` of lagged networks: the parameters folded into [0, LAG_MAX] (a
     triangle wave, the identity on [0, LAG_MAX]), so that no value leaves a fit stuck."""
-    a = np.abs(params[..., n_params(layers):]) % (2.0 * LAG_MAX)
+    n = n_params(layers)
+    a = np.abs(params[..., n : n + 2]) % (2.0 * LAG_MAX)
     return np.where(a > LAG_MAX, 2.0 * LAG_MAX - a, a)
 
 
@@ -133,32 +199,54 @@ class Controller:
         p = np.asarray(self.params, dtype=np.float64).reshape(-1)
         object.__setattr__(self, "params", p)
         object.__setattr__(self, "layers", tuple(int(n) for n in self.layers))
-        if p.size != n_params(self.layers) and not (p.size == model_size(self.layers, True) and self.layers[-1] == 2):
+        try:
+            model_class(p.size, self.layers)
+        except RobotomError:
             raise RobotomError(
                 f"controller has {p.size} parameters, layers {list(self.layers)} need "
                 f"{n_params(self.layers)}"
-            )
+            ) from None
         if not np.all(np.isfinite(p)):
             raise RobotomError("controller has non-finite parameters")
 
     @property
+    def model(self) -> str:
+        """The model class, one of :data:`MODEL_CLASSES` (see the module docstring)."""
+        return model_class(self.params.size, self.layers)
+
+    @property
     def lagged(self) -> bool:
         """A lagged network (motor lags after the weights; see the module docstring)."""
-        return self.params.size != n_params(self.layers)
+        return is_lagged(self.params.size, self.layers)
+
+    @property
+    def delayed(self) -> bool:
+        """A delayed network (a sensor delay after the weights; see the module docstring)."""
+        return is_delayed(self.params.size, self.layers)
 
     def __call__(self, sensors: np.ndarray) -> np.ndarray:
-        """The network's command (a lagged network's lag is state: :meth:`fresh`)."""
+        """The network's command (a lagged network's lag and a delayed one's past readings are
+        state: :meth:`fresh`)."""
         return forward(self.params[: n_params(self.layers)], self.layers, sensors)
 
     def fresh(self) -> Callable[[np.ndarray], np.ndarray]:
         """What runs one trajectory: the network itself, or for a lagged network a callable
-        that carries the motor state from 0 (:meth:`robotom.worlds.base.World.observe`)."""
-        if not self.lagged:
+        that carries the motor state from 0, for a delayed one a callable that keeps the
+        readings so far (:meth:`robotom.worlds.base.World.observe`)."""
+        if not (self.lagged or self.delayed):
             return self
-        a = lags(self.params, self.layers)
+        a = lags(self.params, self.layers) if self.lagged else None
+        d = delays(self.params, self.layers) if self.delayed else None
         state = np.zeros(2)
+        past: list[np.ndarray] = []
 
         def step(sensors: np.ndarray) -> np.ndarray:
+            if d is not None:  # the readings of d steps before
+                past.append(np.array(sensors, dtype=np.float64))
+                del past[: max(0, len(past) - int(DELAY_MAX) - 2)]
+                sensors = delayed_inputs(np.stack(past), d)
+            if a is None:
+                return self(sensors)
             state[:] = a * state + (1.0 - a) * self(sensors)
             return state.copy()
 
@@ -166,7 +254,8 @@ class Controller:
 
     @property
     def name(self) -> str:
-        lag = " with motor lag" if self.lagged else ""
+        lag = {(True, False): " with motor lag", (False, True): " with sensor delay",
+               (True, True): " with motor lag and sensor delay"}.get((self.lagged, self.delayed), "")
         return f"network {'-'.join(map(str, self.layers))}{lag} for {self.world}"
 
     # -- nested weight lists, as in the file ---------------------------------
@@ -192,6 +281,8 @@ class Controller:
         }
         if self.lagged:
             out["motor_lag"] = lags(self.params, self.layers).tolist()
+        if self.delayed:
+            out["sensor_delay"] = float(delays(self.params, self.layers))
         return out
 
     def save(self, path: str | Path) -> None:
@@ -273,6 +364,12 @@ class Controller:
             if not np.all((a >= 0) & (a <= LAG_MAX)):
                 raise bad(f"'motor_lag' values must lie in [0, {LAG_MAX}]")
             flat.append(a)
+        delay = data.get("sensor_delay")
+        if delay is not None:
+            _check_numbers([delay], lambda c: "sensor_delay", bad)
+            if not 0 <= delay <= DELAY_MAX:
+                raise bad(f"'sensor_delay' must lie in [0, {DELAY_MAX:g}] (steps)")
+            flat.append(np.array([delay], dtype=np.float64))
         return Controller(world=world, layers=tuple(layers), params=np.concatenate(flat))
 
     @staticmethod

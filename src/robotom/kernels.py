@@ -22,7 +22,13 @@ networks"): then ``lag_off`` is the index in each parameter row where its
 two lag parameters start (``-1``: none), and each output moves
 ``1 - a`` of the way from its last value to the network's command per
 step, from 0, with ``a`` the parameter folded into ``[0, LAG_MAX]``
-(:func:`_fold`). The lag is the models' only state.
+(:func:`_fold`). A model may instead carry a sensor delay (a delayed
+network): ``delay_off`` is the index of its delay parameter (``-1``:
+none), folded into ``[0, DELAY_MAX]`` steps (:func:`_fold_delay`), and the
+network reads at step ``t`` the readings ``(1 - f) s[t - i] + f s[t - i -
+1]`` (``i`` the delay's whole part, ``f`` the rest, the first reading
+before step 0; :func:`robotom.controller.delayed_inputs`). The lag and the
+delay are the models' only state.
 
 Bodies are named by integer codes, :data:`CAR_BODY` = 0 and
 :data:`EPUCK_BODY` = 1 (:data:`BODIES` maps every known code to its name;
@@ -41,6 +47,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .controller import DELAY_MAX
 from .fastmath import atan, sincos
 
 TWO_OVER_PI = 2.0 / math.pi
@@ -103,6 +110,25 @@ def _fold(value):
     [0, LAG_MAX]: no flat region, where a fit could not move it)."""
     a = abs(value) % (2.0 * LAG_MAX)
     return 2.0 * LAG_MAX - a if a > LAG_MAX else a
+
+
+#: readings a delayed network keeps: the step's own and DELAY_MAX + 1 before it
+DELAY_SLOTS = int(DELAY_MAX) + 2
+
+
+@njit(cache=True, error_model="numpy")
+def _fold_delay(value):
+    """A delay parameter folded into [0, DELAY_MAX] (as :func:`_fold` a lag)."""
+    a = abs(value) % (2.0 * DELAY_MAX)
+    return 2.0 * DELAY_MAX - a if a > DELAY_MAX else a
+
+
+@njit(cache=True, error_model="numpy")
+def _delay_parts(value):
+    """The folded delay's whole steps ``i`` and fraction ``f`` (:func:`_fold_delay`)."""
+    d = _fold_delay(value)
+    i = int(math.floor(d))
+    return i, d - i
 
 
 @njit(cache=True, error_model="numpy")
@@ -233,12 +259,14 @@ def _lanes(n_pairs, n_threads):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, lag_off=-1,
-                   n_threads=1):
+                   n_threads=1, delay_off=-1):
     """Fill ``out[p, k, t] = (x, y, heading)`` for every controller, scene and step.
 
     params (P, N_w) float64 (``N_w + 2`` for lagged networks, ``lag_off`` =
-    ``N_w``); layers (L,) int64; lights, traps (K, 2); starts (K, 3); body a
-    code of :data:`BODIES`; out (P, K, steps + 1, 3), written in place.
+    ``N_w``; one more column for a delay, ``delay_off`` its index: the last;
+    :func:`robotom.controller.state_offsets`); layers (L,) int64; lights,
+    traps (K, 2); starts (K, 3); body a code of :data:`BODIES`; out (P, K,
+    steps + 1, 3), written in place.
 
     The P*K pairs go in blocks of at most :data:`BLOCK` (:func:`_lanes`;
     ``prange`` over blocks, ``n_threads`` the threads that share them); a
@@ -253,11 +281,12 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
     lanes = _lanes(n_pairs, n_threads)
     for blk in prange((n_pairs + lanes - 1) // lanes):
         _rollout_block(np.int64(blk), lanes, params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap,
-                       steps, out, lag_off)
+                       steps, out, lag_off, delay_off)
 
 
 @njit(cache=True, error_model="numpy")
-def _rollout_block(blk, B, params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, lag_off):
+def _rollout_block(blk, B, params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, lag_off,
+                   delay_off):
     """Block ``blk`` of ``B`` pairs of :func:`rollout_kernel`."""
     n_k = lights.shape[0]
     n_w = params.shape[1]
@@ -272,6 +301,10 @@ def _rollout_block(blk, B, params, layers, lights, traps, starts, body, body_p, 
     m = np.zeros((2, B))  # lagged outputs
     buf = np.empty((2, width, B))
     path = np.empty((steps + 1, 3, B))  # the block's paths, written lane by lane, copied out at the end
+    n_sens = layers[0]
+    hist = np.empty((DELAY_SLOTS if delay_off >= 0 else 0, n_sens, B))  # a delayed network's readings so far
+    whole = np.zeros(B, dtype=np.int64)  # and its delay's whole steps and fraction
+    frac = np.zeros(B)
     for i in range(B):
         p, k = _pair(lo + min(i, n - 1), n_k)
         for j in range(n_w):
@@ -283,6 +316,8 @@ def _rollout_block(blk, B, params, layers, lights, traps, starts, body, body_p, 
         st[6, i] = lights[k, 1]
         st[7, i] = traps[k, 0]
         st[8, i] = traps[k, 1]
+        if delay_off >= 0:
+            whole[i], frac[i] = _delay_parts(w[delay_off, i])
     for i in range(B):
         path[0, 0, i] = st[0, i]
         path[0, 1, i] = st[1, i]
@@ -304,6 +339,17 @@ def _rollout_block(blk, B, params, layers, lights, traps, starts, body, body_p, 
             if n_trap > 0:
                 inp[2, i] = _sensor(x, y, lux, luy, st[7, i], st[8, i], radius, tref)
                 inp[3, i] = _sensor(x, y, rux, ruy, st[7, i], st[8, i], radius, tref)
+        if delay_off >= 0:  # the delayed network reads the readings of whole[i] + frac[i] steps before
+            slot = t % DELAY_SLOTS
+            for q in range(n_sens):
+                for i in range(B):
+                    hist[slot, q, i] = inp[q, i]
+            for i in range(B):
+                ja = max(t - whole[i], 0)
+                sa_ = ja % DELAY_SLOTS
+                sb_ = max(ja - 1, 0) % DELAY_SLOTS
+                for q in range(n_sens):
+                    inp[q, i] = (1.0 - frac[i]) * hist[sa_, q, i] + frac[i] * hist[sb_, q, i]
         off = 0
         cur = 0
         for l in range(n_layers - 1):  # the network (robotom.controller.forward), neuron by neuron
@@ -384,12 +430,14 @@ def distance_kernel(model, actor, metric, out):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p, n_trap, heading_scale, out, lag_off=-1):
+def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p, n_trap, heading_scale, out, lag_off=-1,
+                   delay_off=-1):
     """One-step (teacher-forced) residuals of every controller on observed poses.
 
     A lagged network (``lag_off`` >= 0) carries its motor state along the
     observed poses: the state is its own lagged commands, sensed from the
-    observed poses before.
+    observed poses before. A delayed network (``delay_off`` >= 0) reads the
+    readings at the observed poses its delay before (:func:`delayed_sensed`).
 
     For controller p, scene k and step t the model is put at the actor's
     observed pose ``poses[k, t]``, senses, acts and takes one step; ``out[p,
@@ -403,11 +451,29 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
     sensed = observed_inputs(layers, poses, lights, traps, sensor_p, n_trap)  # once for all P models
     scratch = np.empty((n_pairs, 2, _width(layers), poses.shape[1] - 1))
     for idx in prange(n_pairs):
-        _onestep_pair(np.int64(idx), params, layers, poses, sensed, scratch, body, body_p, heading_scale, out, lag_off)
+        _onestep_pair(np.int64(idx), params, layers, poses, sensed, scratch, body, body_p, heading_scale, out, lag_off,
+                      delay_off)
 
 
 @njit(cache=True, error_model="numpy")
-def _onestep_pair(idx, params, layers, poses, sensed, scratch, body, body_p, heading_scale, out, lag_off):
+def delayed_sensed(sensed_k, n_in, whole, frac):
+    """A delayed network's inputs ``(n_in, T)`` from one scene's readings at the observed
+    poses (``sensed_k``, :func:`observed_inputs`), ``whole + frac`` steps late; and their
+    derivatives with respect to the delay, ``s[t - i - 1] - s[t - i]``."""
+    n_t = sensed_k.shape[1]
+    din = np.empty((n_in, n_t))
+    slope = np.empty((n_in, n_t))
+    for t in range(n_t):
+        ja = max(t - whole, 0)
+        jb = max(ja - 1, 0)
+        for q in range(n_in):
+            din[q, t] = (1.0 - frac) * sensed_k[q, ja] + frac * sensed_k[q, jb]
+            slope[q, t] = sensed_k[q, jb] - sensed_k[q, ja]
+    return din, slope
+
+
+@njit(cache=True, error_model="numpy")
+def _onestep_pair(idx, params, layers, poses, sensed, scratch, body, body_p, heading_scale, out, lag_off, delay_off):
     """Pair ``idx`` (model ``idx // K``, scene ``idx % K``) of :func:`onestep_kernel`."""
     n_k = poses.shape[0]
     n_t = poses.shape[1] - 1
@@ -416,6 +482,10 @@ def _onestep_pair(idx, params, layers, poses, sensed, scratch, body, body_p, hea
     dt, vmax, third = body_p[0], body_p[1], body_p[2]
     p, k = _pair(idx, n_k)
     w = params[p]
+    inputs = sensed[k]
+    if delay_off >= 0:
+        whole, frac = _delay_parts(w[delay_off])
+        inputs = delayed_sensed(sensed[k], n_in, whole, frac)[0]
     # the network on every step at once (the steps are the SIMD lanes)
     off = 0
     cur = 0
@@ -423,7 +493,7 @@ def _onestep_pair(idx, params, layers, poses, sensed, scratch, body, body_p, hea
         n_a = layers[l]
         n_out = layers[l + 1]
         boff = off + n_a * n_out
-        a = sensed[k] if l == 0 else scratch[idx, cur]
+        a = inputs if l == 0 else scratch[idx, cur]
         z = scratch[idx, 1 - cur] if l > 0 else scratch[idx, 0]
         for j in range(n_out):
             row = off + j * n_a

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .controller import MODEL_CLASSES
 from .errors import RobotomError
 from .es import ESConfig
 from .lm import LMConfig
@@ -20,9 +21,10 @@ from .strategies import DEFAULT_STRATEGY, ROBUST_ES, CMAConfig, Strategy, get_st
 
 #: how the next light is chosen: where the models disagree most, or at random (the passive baseline)
 EXPLORATIONS = ("eea", "random")
-#: the model classes: the plain network (memoryless, the actor's own class) and the lagged network
-#: (the same with a first-order lag on each output: state, for actors whose motors lag)
-MODELS = ("network", "lag")
+#: the model classes: the plain network (memoryless, the actor's own class), the lagged network
+#: (the same with a first-order lag on each output: state, for actors whose motors lag) and the
+#: delayed network (the same reading its sensors a fitted number of steps late)
+MODELS = MODEL_CLASSES
 
 
 @dataclass(frozen=True)

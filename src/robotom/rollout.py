@@ -6,7 +6,8 @@ the Numba kernel when the world has one and the NumPy reference otherwise
 (a user's world written only in NumPy still works, just slower).
 :func:`rollout_reference` is the plain, slow version of the same thing that
 the kernel is tested against. Both run lagged networks too (a model's
-flat vector with two motor lags after its weights, :mod:`robotom.controller`).
+flat vector with two motor lags after its weights, and delayed networks, with
+a sensor delay after them: :mod:`robotom.controller`).
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ import numba
 import numpy as np
 
 from . import kernels, precompile
-from .controller import forward, is_lagged, lags, n_params
+from .controller import (delayed_inputs, delays, forward, is_delayed, is_lagged, lags, model_class, n_params,
+                         state_offsets)
 from .errors import RobotomError
 from .worlds.base import Scene, World
 
@@ -49,18 +51,24 @@ def rollout_reference(
     """NumPy rollout, vectorised over (P, K), a Python loop over steps."""
     steps = world.steps if steps is None else int(steps)
     params = np.atleast_2d(np.asarray(params, dtype=np.float64))
-    lagged = is_lagged(params.shape[1], layers)
+    kind = model_class(params.shape[1], layers)
     n_p, n_k = params.shape[0], len(scene)
     out = np.empty((n_p, n_k, steps + 1, 3))
     pose = np.broadcast_to(scene.starts, (n_p, n_k, 3)).copy()
     lights = np.broadcast_to(scene.lights, (n_p, n_k, 2))
     traps = np.broadcast_to(scene.traps, (n_p, n_k, 2))
     w = params[:, None, : n_params(layers)]
-    a = lags(params, layers)[:, None, :] if lagged else None
+    a = lags(params, layers)[:, None, :] if "lag" in kind else None
+    d = delays(params, layers)[:, None] if "delay" in kind else None
     m = np.zeros((n_p, n_k, 2))
     out[:, :, 0] = pose
+    past = []  # a delayed network's readings so far
     for t in range(steps):
-        y = forward(w, layers, world.sense(pose, lights, traps))
+        sensed = world.sense(pose, lights, traps)
+        if d is not None:  # the readings of d steps before (robotom.controller.delayed_inputs)
+            past = past[-kernels.DELAY_SLOTS + 1:] + [sensed]  # enough: no delay reaches further back
+            sensed = delayed_inputs(np.stack(past, axis=-2), d)
+        y = forward(w, layers, sensed)
         if a is not None:  # the motor lag: m <- a m + (1 - a) y
             m = a * m + (1.0 - a) * y
             y = m
@@ -84,7 +92,7 @@ def rollout(
         return rollout_reference(world, params, layers, scene, steps)
     steps = world.steps if steps is None else int(steps)
     params = np.ascontiguousarray(np.atleast_2d(params), dtype=np.float64)
-    lag_off = n_params(layers) if is_lagged(params.shape[1], layers) else -1
+    lag_off, delay_off = state_offsets(params.shape[1], layers)
     body, body_p, sensor_p, n_trap = spec
     out = np.empty((params.shape[0], len(scene), steps + 1, 3))
     precompile.wait("rollout")
@@ -102,6 +110,7 @@ def rollout(
         out,
         lag_off,
         numba.get_num_threads(),
+        delay_off,
     )
     return out
 
@@ -125,7 +134,11 @@ def onestep_residuals_reference(
     n_k, n_t = poses.shape[:2]
     lights = np.broadcast_to(scene.lights[:, None], (n_k, n_t, 2))
     traps = np.broadcast_to(scene.traps[:, None], (n_k, n_t, 2))
-    y = forward(params[:, None, None, : n_params(layers)], layers, world.sense(poses, lights, traps)[None])
+    sensed = world.sense(poses, lights, traps)[None]  # (1, K, T, n_in)
+    if is_delayed(params.shape[1], layers):  # the readings of d steps before, at every step
+        d = delays(params, layers)[:, None]
+        sensed = np.stack([delayed_inputs(sensed[:, :, : t + 1], d) for t in range(n_t)], axis=2)
+    y = forward(params[:, None, None, : n_params(layers)], layers, sensed)
     if is_lagged(params.shape[1], layers):  # the motor state, carried along the observed poses
         a = lags(params, layers)[:, None, :]
         m = np.zeros((params.shape[0], n_k, 2))
@@ -146,7 +159,7 @@ def onestep_residuals(
     if spec is None:
         return onestep_residuals_reference(world, params, layers, scene, traj, heading_scale)
     params = np.ascontiguousarray(np.atleast_2d(params), dtype=np.float64)
-    lag_off = n_params(layers) if is_lagged(params.shape[1], layers) else -1
+    lag_off, delay_off = state_offsets(params.shape[1], layers)
     body, body_p, sensor_p, n_trap = spec
     out = np.empty((params.shape[0], len(scene), traj.shape[1] - 1, 3))
     precompile.wait("onestep")
@@ -163,6 +176,7 @@ def onestep_residuals(
         float(heading_scale),
         out,
         lag_off,
+        delay_off,
     )
     return out
 

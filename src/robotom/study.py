@@ -54,7 +54,7 @@ class Variant:
 
     @property
     def label(self) -> str:
-        """``strategy/metric/exploration``, the strategy marked ``+lag`` for lagged networks."""
+        """``strategy/metric/exploration``, the strategy marked ``+lag`` for lagged networks, ``+delay`` for delayed ones."""
         model = "" if self.model == "network" else f"+{self.model}"
         return f"{self.strategy}{model}/{self.metric}/{self.exploration}"
 

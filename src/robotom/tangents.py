@@ -22,6 +22,10 @@ the poses these kernels return are the rollout kernel's bit for bit):
 - the motor lag ``m <- a m + (1 - a) o`` (lagged networks): ``dm <- a dm +
   (1 - a) do + (m - o) da``, with ``da = +-1`` for the lag's own parameter
   (the triangle fold of :func:`robotom.kernels._lag`);
+- the sensor delay (delayed networks) ``u = (1 - f) s_a + f s_b`` of two
+  past readings (:func:`robotom.kernels.delayed_sensed`): ``du = (1 - f)
+  ds_a + f ds_b + (s_b - s_a) dd``, each reading's tangent kept from its
+  own step, with ``dd = +-1`` for the delay's parameter (its fold);
 - the body, :func:`robotom.kernels._body_step`: car ``v = v_max o_0``,
   ``turn = |v| steer_max o_1 dt^2`` (Section 4); e-puck ``v = v_max (o_0 +
   o_1) / 2``, ``turn = v_max (o_1 - o_0) dt / axle``;
@@ -43,10 +47,10 @@ import numpy as np
 from numba import njit, prange
 
 from . import precompile
-from .controller import is_lagged, n_params
+from .controller import state_offsets
 from .fastmath import atan, sincos
-from .kernels import (CAR_BODY, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _constants, _lag, _residual, _unpack,
-                      _width, observed_inputs)
+from .kernels import (CAR_BODY, DELAY_MAX, DELAY_SLOTS, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _constants,
+                      _delay_parts, _lag, _residual, _unpack, _width, delayed_sensed, observed_inputs)
 from .rollout import HEADING_SCALE, _kernel_spec, onestep_residuals_reference, rollout_reference
 from .worlds.base import Scene, World
 
@@ -109,11 +113,12 @@ def _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, b
 
 
 @njit(cache=True, error_model="numpy")
-def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_tan):
+def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_tan, given):
     """The network (:func:`robotom.controller.forward`) with tangents; returns ``(outputs, their tangents)``.
 
     The inputs' tangents are ``part[i] . (dx, dy, dh)`` (``state_tan`` rows 0-2): a free
-    run's inputs depend on the parameters through the pose.
+    run's inputs depend on the parameters through the pose; with ``given``, they are
+    ``tan_a`` (a delayed network's, :func:`_delayed_d`).
     """
     off = 0
     cur = buf_a
@@ -129,7 +134,7 @@ def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_ta
             row = off + j * n_in
             for i in range(n_in):
                 s += params[row + i] * cur[i]
-            if l == 0:
+            if l == 0 and not given:
                 cx = 0.0
                 cy = 0.0
                 chh = 0.0
@@ -166,10 +171,36 @@ def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_ta
 @njit(cache=True, error_model="numpy")
 def _lag_slope(w, lag_off, j):
     """The derivative of :func:`robotom.kernels._lag` with respect to its parameter (+-1)."""
-    p = w[lag_off + j]
-    a = abs(p) % (2.0 * LAG_MAX)
+    return _fold_slope(w[lag_off + j], LAG_MAX)
+
+
+@njit(cache=True, error_model="numpy")
+def _fold_slope(p, top):
+    """The derivative of a parameter folded into [0, top] (a triangle wave) with respect to it (+-1)."""
+    a = abs(p) % (2.0 * top)
     sign = 1.0 if p >= 0.0 else -1.0
-    return -sign if a > LAG_MAX else sign
+    return -sign if a > top else sign
+
+
+@njit(cache=True, error_model="numpy")
+def _delayed_d(t, whole, frac, slope, delay_off, buf, tan, part, state_tan, hist, thist, n_in, n_tan):
+    """A delayed network's inputs at step ``t`` and their tangents, into ``buf`` and ``tan``:
+    the step's readings ``buf`` (with partials ``part``) are kept in ``hist`` and ``thist``
+    (tangents ``part . (dx, dy, dh)``), and the readings ``whole + frac`` steps before are read
+    back, as in :func:`robotom.kernels._rollout_block`."""
+    slot = t % DELAY_SLOTS
+    for q in range(n_in):
+        hist[slot, q] = buf[q]
+        for n in range(n_tan):
+            thist[slot, q, n] = part[q, 0] * state_tan[0, n] + part[q, 1] * state_tan[1, n] + part[q, 2] * state_tan[2, n]
+    ja = max(t - whole, 0)
+    sa = ja % DELAY_SLOTS
+    sb = max(ja - 1, 0) % DELAY_SLOTS
+    for q in range(n_in):
+        buf[q] = (1.0 - frac) * hist[sa, q] + frac * hist[sb, q]
+        for n in range(n_tan):
+            tan[q, n] = (1.0 - frac) * thist[sa, q, n] + frac * thist[sb, q, n]
+        tan[q, delay_off] += (hist[sb, q] - hist[sa, q]) * slope
 
 
 @njit(cache=True, error_model="numpy")
@@ -208,7 +239,7 @@ def _scratch(layers, n_pairs, n_tan):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def rollout_jacobian_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps,
-                            out, jac, lag_off=-1):
+                            out, jac, lag_off=-1, delay_off=-1):
     """:func:`robotom.kernels.rollout_kernel` (``out`` the same poses, bit for bit) and
     ``jac[p, k, t, c, n]``, the derivative of position ``c`` (x, y) at step ``t`` with respect
     to parameter ``n`` of model ``p``; jac (P, K, steps + 1, 2, N), written in place."""
@@ -217,12 +248,12 @@ def rollout_jacobian_kernel(params, layers, lights, traps, starts, body, body_p,
     tans, states, parts = _scratch(layers, n_pairs, params.shape[1])
     for idx in prange(n_pairs):
         _rollout_jacobian_pair(np.int64(idx), params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap,
-                               steps, out, jac, lag_off, scratch, tans, states, parts)
+                               steps, out, jac, lag_off, delay_off, scratch, tans, states, parts)
 
 
 @njit(cache=True, error_model="numpy")
 def _rollout_jacobian_pair(idx, params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, jac,
-                           lag_off, scratch, tans, states, parts):
+                           lag_off, delay_off, scratch, tans, states, parts):
     """Pair ``idx`` (model ``idx // K``, scene ``idx % K``) of :func:`rollout_jacobian_kernel`."""
     n_k = lights.shape[0]
     n_tan = params.shape[1]
@@ -249,10 +280,18 @@ def _rollout_jacobian_pair(idx, params, layers, lights, traps, starts, body, bod
         jac[p, k, 0, 1, n] = 0.0
     m0 = 0.0
     m1 = 0.0
+    n_in = layers[0]
+    delayed = delay_off >= 0
+    whole, frac = _delay_parts(w[delay_off]) if delayed else (0, 0.0)
+    slope = _fold_slope(w[delay_off], DELAY_MAX) if delayed else 0.0
+    hist = np.empty((DELAY_SLOTS if delayed else 0, n_in))  # a delayed network's readings so far
+    thist = np.empty((DELAY_SLOTS if delayed else 0, n_in, n_tan))  # and their tangents
     for t in range(steps):
         sh, ch = sincos(h)
         _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a, part)
-        o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan)
+        if delayed:
+            _delayed_d(t, whole, frac, slope, delay_off, buf_a, tans[idx, 0], part, st, hist, thist, n_in, n_tan)
+        o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan, delayed)
         if lag_off >= 0:
             m0, m1 = _lagged_d(w, lag_off, o, to, m0, m1, st, n_tan)
             v, turn = _body_step(body, dt, vmax, third, m0, m1)
@@ -283,14 +322,14 @@ def _rollout_jacobian_pair(idx, params, layers, lights, traps, starts, body, bod
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p, n_trap, heading_scale,
-                            out, jac, lag_off=-1):
+                            out, jac, lag_off=-1, delay_off=-1):
     """:func:`robotom.kernels.onestep_kernel` (``out`` the same residuals, bit for bit) and
     ``jac[p, k, t, c, n]``, the derivative of residual component ``c`` (dx, dy, scaled
     dheading) at step ``t`` with respect to parameter ``n``; jac (P, K, T, 3, N), in place.
 
     The model's inputs are the observed poses, constants: only its outputs
     (and a lagged network's motor state, carried along) depend on the
-    parameters. As in the one-step kernel, the inputs are sensed once per
+    parameters, and a delayed network's inputs on its delay. As in the one-step kernel, the inputs are sensed once per
     scene and step for all models, and every model runs on all steps at
     once (the steps are the SIMD lanes); each tangent is computed with the
     operations of :func:`_forward_d` in its order.
@@ -298,11 +337,12 @@ def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, 
     sensed = observed_inputs(layers, poses, lights, traps, sensor_p, n_trap)  # inputs, cos h, sin h
     for idx in prange(params.shape[0] * poses.shape[0]):
         _onestep_jacobian_pair(np.int64(idx), params, layers, poses, sensed, body, body_p, heading_scale, out, jac,
-                               lag_off)
+                               lag_off, delay_off)
 
 
 @njit(cache=True, error_model="numpy")
-def _onestep_jacobian_pair(idx, params, layers, poses, sensed, body, body_p, heading_scale, out, jac, lag_off):
+def _onestep_jacobian_pair(idx, params, layers, poses, sensed, body, body_p, heading_scale, out, jac, lag_off,
+                           delay_off):
     """Pair ``idx`` (model ``idx // K``, scene ``idx % K``) of :func:`onestep_jacobian_kernel`."""
     n_k = poses.shape[0]
     n_t = poses.shape[1] - 1
@@ -316,13 +356,20 @@ def _onestep_jacobian_pair(idx, params, layers, poses, sensed, body, body_p, hea
     w = params[p]
     act = np.empty((2, width, n_t))  # a layer's inputs and outputs, over the steps
     tan = np.empty((2, width, n_tan, n_t))  # and their tangents
+    inputs = sensed[k]
+    dinputs = sensed[k]  # a delayed network's: their derivatives with respect to the delay
+    delay_slope = 0.0
+    if delay_off >= 0:
+        whole, frac = _delay_parts(w[delay_off])
+        inputs, dinputs = delayed_sensed(sensed[k], n_in, whole, frac)
+        delay_slope = _fold_slope(w[delay_off], DELAY_MAX)
     off = 0
     cur = 0
     for l in range(n_layers - 1):
         n_a = layers[l]
         n_out = layers[l + 1]
         boff = off + n_a * n_out
-        a = sensed[k] if l == 0 else act[cur]
+        a = inputs if l == 0 else act[cur]
         z = act[0] if l == 0 else act[1 - cur]
         ta = tan[cur]
         tz = tan[0] if l == 0 else tan[1 - cur]
@@ -337,6 +384,11 @@ def _onestep_jacobian_pair(idx, params, layers, poses, sensed, body, body_p, hea
             for n in range(n_tan):
                 for t in range(n_t):
                     tz[j, n, t] = 0.0
+            if l == 0 and delay_off >= 0:
+                for q in range(n_a):
+                    wq = w[row + q] * delay_slope
+                    for t in range(n_t):
+                        tz[j, delay_off, t] += wq * dinputs[q, t]
             if l > 0:
                 for q in range(n_a):
                     wq = w[row + q]
@@ -397,8 +449,8 @@ def _args(world: World, params: np.ndarray, layers: Sequence[int]):
     if spec is None:
         return None
     params = np.ascontiguousarray(np.atleast_2d(params), dtype=np.float64)
-    lag_off = n_params(layers) if is_lagged(params.shape[1], layers) else -1
-    return params, np.asarray(layers, dtype=np.int64), lag_off, spec
+    lag_off, delay_off = state_offsets(params.shape[1], layers)
+    return params, np.asarray(layers, dtype=np.int64), lag_off, delay_off, spec
 
 
 def rollout_jacobian(
@@ -409,14 +461,14 @@ def rollout_jacobian(
     args = _args(world, params, layers)
     if args is None:
         return None
-    params, lay, lag_off, (body, body_p, sensor_p, n_trap) = args
+    params, lay, lag_off, delay_off, (body, body_p, sensor_p, n_trap) = args
     steps = world.steps if steps is None else int(steps)
     out = np.empty((params.shape[0], len(scene), steps + 1, 3))
     jac = np.empty((params.shape[0], len(scene), steps + 1, 2, params.shape[1]))
     precompile.wait("rollout_jacobian")
     rollout_jacobian_kernel(params, lay, np.ascontiguousarray(scene.lights), np.ascontiguousarray(scene.traps),
                             np.ascontiguousarray(scene.starts), body, body_p, sensor_p, n_trap, steps, out, jac,
-                            lag_off)
+                            lag_off, delay_off)
     return out, jac
 
 
@@ -429,14 +481,14 @@ def onestep_jacobian(
     args = _args(world, params, layers)
     if args is None:
         return None
-    params, lay, lag_off, (body, body_p, sensor_p, n_trap) = args
+    params, lay, lag_off, delay_off, (body, body_p, sensor_p, n_trap) = args
     n_t = traj.shape[1] - 1
     out = np.empty((params.shape[0], len(scene), n_t, 3))
     jac = np.empty((params.shape[0], len(scene), n_t, 3, params.shape[1]))
     precompile.wait("onestep_jacobian")
     onestep_jacobian_kernel(params, lay, np.ascontiguousarray(traj, dtype=np.float64),
                             np.ascontiguousarray(scene.lights), np.ascontiguousarray(scene.traps), body, body_p,
-                            sensor_p, n_trap, float(heading_scale), out, jac, lag_off)
+                            sensor_p, n_trap, float(heading_scale), out, jac, lag_off, delay_off)
     return out, jac
 
 

@@ -9,7 +9,7 @@ from typing import Any, ClassVar, Sequence
 
 import numpy as np
 
-from ..controller import Controller, forward, is_lagged, lags, n_params
+from ..controller import Controller, DELAY_MAX, delayed_inputs, delays, forward, lags, model_class, n_params
 from ..guard import GuardedCalls
 from ..worlds.base import Scene, World
 from ..worlds.car import CarTrapWorld, CarWorld
@@ -63,9 +63,10 @@ class EngineWorld:
         steps = self.steps if steps is None else int(steps)
         params = np.atleast_2d(np.asarray(params, dtype=np.float64))
         n_p, n_k = params.shape[0], len(scene)
-        lagged = is_lagged(params.shape[1], layers)
+        kind = model_class(params.shape[1], layers)
         w_all = np.repeat(params[:, : n_params(layers)], n_k, axis=0)  # robot b = (p, k), p-major
-        a_all = np.repeat(lags(params, layers), n_k, axis=0) if lagged else None
+        a_all = np.repeat(lags(params, layers), n_k, axis=0) if "lag" in kind else None
+        d_all = np.repeat(delays(params, layers), n_k, axis=0) if "delay" in kind else None
         lights = np.tile(scene.lights, (n_p, 1))
         traps = np.tile(scene.traps, (n_p, 1))
         starts = np.tile(scene.starts, (n_p, 1))
@@ -81,8 +82,13 @@ class EngineWorld:
                 pose = bodies.poses()
                 out[sl, 0] = pose
                 m = np.zeros((pose.shape[0], self.n_outputs))
+                past: list[np.ndarray] = []
                 for t in range(steps):
-                    y = forward(w_all[sl], layers, self.sense(pose, lights[sl], traps[sl]))
+                    sensed = self.sense(pose, lights[sl], traps[sl])
+                    if d_all is not None:  # the sensor delay, as in robotom.rollout.rollout_reference
+                        past = past[-int(DELAY_MAX) - 1:] + [sensed]
+                        sensed = delayed_inputs(np.stack(past, axis=-2), d_all[sl])
+                    y = forward(w_all[sl], layers, sensed)
                     if a_all is not None:  # the motor lag, as in robotom.rollout.rollout_reference
                         m = a_all[sl] * m + (1.0 - a_all[sl]) * y
                         y = m

@@ -65,8 +65,9 @@ class Problem:
 
     @property
     def n_weights(self) -> int:
-        """Numbers in one model: N_w, and two lags for the lagged network (``config.model``)."""
-        return model_size(self.layers, self.config.model == "lag")
+        """Numbers in one model: N_w, and two lags for the lagged network, one delay for the
+        delayed network (``config.model``)."""
+        return model_size(self.layers, self.config.model)
 
     def distance(self, bank: Bank) -> Callable[[np.ndarray], np.ndarray]:
         """Bank distance ``(P,)`` of models ``(P, N_w)`` (:func:`robotom.rollout.bank_distance`; NaN stays NaN)."""

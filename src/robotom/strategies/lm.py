@@ -20,6 +20,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ..controller import DELAY_MAX
 from ..lm import JacobianFn, lm_iterate
 from ..observation import fill_track
 from ..rollout import onestep_residuals
@@ -75,9 +76,13 @@ def onestep_jacobian_fn(problem: Problem, bank: Bank, traj: np.ndarray | None = 
 
 
 def random_starts(problem: Problem, rng: np.random.Generator, n: int) -> np.ndarray:
-    """``n`` random starts ``(n, N_w)``, weights from U[-init_range, init_range]."""
+    """``n`` random starts ``(n, N_w)``, weights from U[-init_range, init_range]; a delayed
+    network's delay from U[0, DELAY_MAX] (the same draws, scaled)."""
     c = problem.config.lm
-    return rng.uniform(-c.init_range, c.init_range, size=(n, problem.n_weights))
+    w = rng.uniform(-c.init_range, c.init_range, size=(n, problem.n_weights))
+    if "delay" in problem.config.model and c.init_range > 0:
+        w[:, -1] *= DELAY_MAX / c.init_range
+    return w
 
 
 def iterate(
