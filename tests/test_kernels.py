@@ -278,11 +278,18 @@ def test_lagged_networks_run_the_same_in_the_kernel_and_the_reference(name):
     # a lag changes the path (the motors start from rest and follow their commands late)
     assert np.abs(fast[1:] - rollout(world, params[1:, :n], layers, scene)).max() > 1.0
     # the one-step residuals carry the motor state along the observed poses
-    traj = fast[2]
+    _assert_onestep_predicts_its_own_path(world, params, layers, scene, fast, 2)
+
+
+def _assert_onestep_predicts_its_own_path(world, params, layers, scene, paths, p):
+    """One-step residuals of every model on model ``p``'s paths: the kernel's are the reference's,
+    model ``p`` predicts every step of its own path (its state carried along the observed poses),
+    and the models after it do not."""
+    traj = paths[p]
     one = onestep_residuals(world, params, layers, scene, traj)
     np.testing.assert_allclose(one, onestep_residuals_reference(world, params, layers, scene, traj), rtol=0, atol=1e-9)
-    assert np.abs(one[2]).max() < 1e-9  # the lagged network that made the paths predicts every step
-    assert np.abs(one[3:]).max() > 1.0
+    assert np.abs(one[p]).max() < 1e-9
+    assert np.abs(one[p + 1:]).max() > 1.0
 
 
 @pytest.mark.parametrize("name", sorted(WORLDS))
@@ -308,11 +315,7 @@ def test_delayed_networks_run_the_same_in_the_kernel_and_the_reference(name):
     # a delay changes the path
     assert np.abs(fast[1:] - rollout(world, params[1:, :n], layers, scene)).max() > 1.0
     # the one-step residuals read the observed poses' readings the delay before
-    traj = fast[2]
-    one = onestep_residuals(world, params, layers, scene, traj)
-    np.testing.assert_allclose(one, onestep_residuals_reference(world, params, layers, scene, traj), rtol=0, atol=1e-9)
-    assert np.abs(one[2]).max() < 1e-9  # the delayed network that made the paths predicts every step
-    assert np.abs(one[3:]).max() > 1.0
+    _assert_onestep_predicts_its_own_path(world, params, layers, scene, fast, 2)
     if world.n_outputs == 2:  # with motor lags too ("lag+delay": the lags, then the delay)
         both = np.c_[params[:, :n], np.full((6, 2), 0.7), delays]
         fast = rollout(world, both, layers, scene)

@@ -216,43 +216,27 @@ def test_oe_races_its_starts_and_halves_them_at_each_stage(actor):
     assert min(s.fitness for s in islands[:2]) <= min(s.fitness for s in one)
 
 
-def test_a_lagged_model_recovers_the_motor_lag_of_a_lagged_actor(actor):
-    from robotom.controller import Controller, lags, n_params
+@pytest.mark.parametrize("model, state", [("lag", [0.8, 0.8]), ("delay", [2.0])], ids=["lag", "delay"])
+def test_a_model_with_state_recovers_the_state_of_an_actor_that_has_it(actor, model, state):
+    """A lagged actor (motor lag 0.8) and a delayed one (its readings two steps late): the class
+    with that state identifies it and recovers the lag or the delay; the plain network cannot."""
+    from robotom.controller import Controller, delays, lags, model_size
 
     world = make_world(WORLD)
-    lagged = Controller(WORLD, actor.layers, np.concatenate([actor.params, [0.8, 0.8]]))
-    observe = lambda scene: observe_actor(world, lagged, scene)
+    stateful = Controller(WORLD, actor.layers, np.concatenate([actor.params, state]))
+    assert stateful.model == model
+    observe = lambda scene: observe_actor(world, stateful, scene)
     base = RunConfig(observer=ObserverConfig(trajectories=6, lm_iterations=40))
     held = decode(world, random_placements(world, 10, np.random.default_rng(5)))
     truth = observe(held)
     err = {}
-    for model in ("network", "lag"):
-        cfg = configure(base, "lm", model=model).observer
+    for kind in ("network", model):
+        cfg = configure(base, "lm", model=kind).observer
         res = Observer(world, cfg).run(observe, np.random.default_rng(1))
         pred = rollout(world, res.models[:1], res.layers, held)[0]
-        err[model] = float(np.linalg.norm(pred[..., :2] - truth[..., :2], axis=-1).mean())
-        if model == "lag":
-            assert res.models.shape[1] == n_params(actor.layers) + 2
-            np.testing.assert_allclose(lags(res.models[0], actor.layers), 0.8, atol=0.05)
-    assert err["lag"] < 0.5 < err["network"]
-
-
-def test_a_delayed_model_recovers_the_sensor_delay_of_a_delayed_actor(actor):
-    from robotom.controller import Controller, delays, n_params
-
-    world = make_world(WORLD)
-    late = Controller(WORLD, actor.layers, np.concatenate([actor.params, [2.0]]))  # two steps late
-    observe = lambda scene: observe_actor(world, late, scene)
-    base = RunConfig(observer=ObserverConfig(trajectories=6, lm_iterations=40))
-    held = decode(world, random_placements(world, 10, np.random.default_rng(5)))
-    truth = observe(held)
-    err = {}
-    for model in ("network", "delay"):
-        cfg = configure(base, "lm", model=model).observer
-        res = Observer(world, cfg).run(observe, np.random.default_rng(1))
-        pred = rollout(world, res.models[:1], res.layers, held)[0]
-        err[model] = float(np.linalg.norm(pred[..., :2] - truth[..., :2], axis=-1).mean())
-        if model == "delay":
-            assert res.models.shape[1] == n_params(actor.layers) + 1
-            np.testing.assert_allclose(delays(res.models[0], actor.layers), 2.0, atol=0.05)
-    assert err["delay"] < 0.5 < err["network"], err
+        err[kind] = float(np.linalg.norm(pred[..., :2] - truth[..., :2], axis=-1).mean())
+        if kind == model:
+            assert res.models.shape[1] == model_size(actor.layers, model)
+            read = lags if model == "lag" else delays
+            np.testing.assert_allclose(read(res.models[0], actor.layers), state, atol=0.05)
+    assert err[model] < 0.5 < err["network"], err
