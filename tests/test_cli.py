@@ -327,3 +327,26 @@ def test_more_bad_input_gets_one_line(args, fragment, tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1 and "\x1b" not in r.stderr and "\x00" not in r.stderr
     assert len(r.stderr) < 700
     assert not (tmp_path / "out").exists()
+
+
+def test_observe_with_the_delayed_network_writes_a_delay_that_simulate_runs(tmp_path):
+    """--model delay: the models written carry their sensor delay, report.json names the class,
+    and simulate runs a saved delayed model as the kernel's rollout does."""
+    from robotom.rollout import rollout
+    from robotom.worlds import Scene, make_world
+
+    r = invoke("observe", "--env", "car", "--actor", "robotom.braitenberg:car_seeker_delay()", "--trajectories", 3,
+               "--model", "delay", "--out", tmp_path / "d")
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "d" / "report.json").read_text())
+    assert report["config"]["observer"]["model"] == "delay"
+    best = json.loads((tmp_path / "d" / "models" / "best.json").read_text())
+    assert 0.0 <= best["sensor_delay"] <= 4.0
+    model = Controller.load(tmp_path / "d" / "models" / "best.json")
+    assert model.delayed
+    r = invoke("simulate", "--env", "car", "--controller", tmp_path / "d" / "models" / "best.json",
+               "--light", 40, 20, "--steps", 30)
+    assert r.exit_code == 0, r.output
+    printed = np.array([list(map(float, line.split(",")))[1:] for line in r.stdout.strip().splitlines()[1:]])
+    fast = rollout(make_world("car"), model.params[None], model.layers, Scene.make([[40.0, 20.0]]), 30)[0, 0]
+    np.testing.assert_allclose(printed, fast, atol=1e-5)  # the CSV's six decimals
