@@ -96,6 +96,9 @@ def test_mismatched_controller_file(tmp_path):
         (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--trajectories", "0", "--out", "x"], "--trajectories"),
         (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--strategy", "paper", "--trajectories", "5", "--generations", "3", "--out", "x"], "generations (3) must be at least the number of trajectories (5)"),
         (["observe", "--env", "car", "--actor", "helper_actors:seeker", "--metric", "l7", "--out", "x"], "--metric"),
+        (["run", "--env", "car", "--hidden", "0", "--out", "x"], "--hidden"),
+        (["study", "--env", "car", "--hidden", "4,x", "--out", "x"], "--hidden"),
+        (["fit", "--env", "car", "--tracks", "t.csv", "--hidden", "65", "--out", "x"], "--hidden"),
     ],
 )
 def test_bad_options_exit_2_without_traceback(args, fragment, tmp_path, monkeypatch):
@@ -350,3 +353,16 @@ def test_observe_with_the_delayed_network_writes_a_delay_that_simulate_runs(tmp_
     printed = np.array([list(map(float, line.split(",")))[1:] for line in r.stdout.strip().splitlines()[1:]])
     fast = rollout(make_world("car"), model.params[None], model.layers, Scene.make([[40.0, 20.0]]), 30)[0, 0]
     np.testing.assert_allclose(printed, fast, atol=1e-5)  # the CSV's six decimals
+
+
+def test_the_models_hidden_layers_are_an_option(tmp_path):
+    """--hidden 8: the observer's models are 2-8-2 networks, recorded as such, and predict."""
+    r = invoke("observe", "--env", "car", "--actor", "helper_actors:seeker", "--trajectories", 3, "--hidden", "8",
+               "--out", tmp_path / "h")
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "h" / "report.json").read_text())
+    assert report["config"]["observer"]["hidden"] == [8]
+    model = Controller.load(tmp_path / "h" / "models" / "best.json")
+    assert model.layers == (2, 8, 2)
+    held = report["heldout"]
+    assert held["tom_single"]["mean"] < held["straight_line"]["mean"]

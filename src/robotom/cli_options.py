@@ -40,6 +40,25 @@ class FiniteFloat(click.ParamType):
         return v
 
 
+class LayerSizes(click.ParamType):
+    """``N[,N..]``: the models' hidden layer sizes, each a whole number from 1 to :data:`MAX_HIDDEN`."""
+
+    name = "N[,N..]"
+
+    def convert(self, value: Any, param: Any, ctx: Any) -> tuple[int, ...]:
+        if isinstance(value, tuple):
+            return value
+        parts = str(value).split(",")
+        if not all(p.strip().isdigit() and 1 <= int(p) <= MAX_HIDDEN for p in parts) or len(parts) > 8:
+            self.fail(f"{value!r} is not a comma-separated list of at most 8 layer sizes from 1 to {MAX_HIDDEN}",
+                      param, ctx)
+        return tuple(int(p) for p in parts)
+
+
+#: the widest hidden layer the command line takes (a network of this width already has
+#: thousands of weights: more than a dozen trajectories can identify)
+MAX_HIDDEN = 64
+HIDDEN = click.option("--hidden", type=LayerSizes(), default=None, help="The observer's models' hidden layers, e.g. 8 or 4,4 (wider models can approximate actors that are not networks of the default size, for more time per fit). [default: 4]")
 ACTOR_TIMEOUT = click.option("--actor-timeout", type=FiniteFloat(min=0, max=1e6, min_open=True), default=DEFAULT_ACTOR_TIMEOUT, show_default=True, metavar="S", help="Seconds one call of a MODULE:NAME actor may take before the run stops.")
 #: cm: how far from the origin a light, trap or start may be put (a plane of 10 km)
 COORDINATE = FiniteFloat(min=-1e6, max=1e6)
