@@ -23,7 +23,7 @@ from .strategies import DEFAULT_STRATEGY, ROBUST_ES, CMAConfig, Strategy, get_st
 EXPLORATIONS = ("eea", "random")
 #: the model classes: the plain network (memoryless, the actor's own class), the lagged network
 #: (the same with a first-order lag on each output: state, for actors whose motors lag) and the
-#: delayed network (the same reading its sensors a fitted number of steps late)
+#: delayed network (the same reading its sensors a fitted number of steps late), and both
 MODELS = MODEL_CLASSES
 
 

@@ -18,8 +18,7 @@ import numba
 import numpy as np
 
 from . import kernels, precompile
-from .controller import (delayed_inputs, delays, forward, is_delayed, is_lagged, lags, model_class, n_params,
-                         state_offsets)
+from .controller import delayed_inputs, delays, forward, is_delayed, is_lagged, lags, n_params, state_offsets
 from .errors import RobotomError
 from .worlds.base import Scene, World
 
@@ -51,15 +50,14 @@ def rollout_reference(
     """NumPy rollout, vectorised over (P, K), a Python loop over steps."""
     steps = world.steps if steps is None else int(steps)
     params = np.atleast_2d(np.asarray(params, dtype=np.float64))
-    kind = model_class(params.shape[1], layers)
     n_p, n_k = params.shape[0], len(scene)
     out = np.empty((n_p, n_k, steps + 1, 3))
     pose = np.broadcast_to(scene.starts, (n_p, n_k, 3)).copy()
     lights = np.broadcast_to(scene.lights, (n_p, n_k, 2))
     traps = np.broadcast_to(scene.traps, (n_p, n_k, 2))
     w = params[:, None, : n_params(layers)]
-    a = lags(params, layers)[:, None, :] if "lag" in kind else None
-    d = delays(params, layers)[:, None] if "delay" in kind else None
+    a = lags(params, layers)[:, None, :] if is_lagged(params.shape[1], layers) else None
+    d = delays(params, layers)[:, None] if is_delayed(params.shape[1], layers) else None
     m = np.zeros((n_p, n_k, 2))
     out[:, :, 0] = pose
     past = []  # a delayed network's readings so far

@@ -9,7 +9,7 @@ from typing import Any, ClassVar, Sequence
 
 import numpy as np
 
-from ..controller import Controller, DELAY_MAX, delayed_inputs, delays, forward, lags, model_class, n_params
+from ..controller import Controller, DELAY_MAX, delayed_inputs, delays, forward, is_delayed, is_lagged, lags, n_params
 from ..guard import GuardedCalls
 from ..worlds.base import Scene, World
 from ..worlds.car import CarTrapWorld, CarWorld
@@ -63,10 +63,9 @@ class EngineWorld:
         steps = self.steps if steps is None else int(steps)
         params = np.atleast_2d(np.asarray(params, dtype=np.float64))
         n_p, n_k = params.shape[0], len(scene)
-        kind = model_class(params.shape[1], layers)
         w_all = np.repeat(params[:, : n_params(layers)], n_k, axis=0)  # robot b = (p, k), p-major
-        a_all = np.repeat(lags(params, layers), n_k, axis=0) if "lag" in kind else None
-        d_all = np.repeat(delays(params, layers), n_k, axis=0) if "delay" in kind else None
+        a_all = np.repeat(lags(params, layers), n_k, axis=0) if is_lagged(params.shape[1], layers) else None
+        d_all = np.repeat(delays(params, layers), n_k, axis=0) if is_delayed(params.shape[1], layers) else None
         lights = np.tile(scene.lights, (n_p, 1))
         traps = np.tile(scene.traps, (n_p, 1))
         starts = np.tile(scene.starts, (n_p, 1))
