@@ -110,3 +110,20 @@ def test_every_strategy_names_known_kernels() -> None:
     for strategy in STRATEGIES.values():
         assert set(strategy.kernels) <= set(DISPATCHERS), strategy.name
     assert STRATEGIES["lm"].kernels and STRATEGIES["oe"].kernels
+
+
+def test_a_kernel_cached_for_other_cpu_features_counts_as_cold(tmp_path: Path) -> None:
+    # Numba keys its cache by the CPU features: an entry for others (another machine sharing the
+    # folder, or robotom.simd turned off) is one it would not load, so it must not stop the child
+    other = _python("""
+        from numba.core import config
+        ok = agrees()  # compiles onestep for these features
+        print(json.dumps({"ok": ok, "cached": precompile.cached("onestep"), "features": config.CPU_FEATURES}))
+    """, tmp_path, NUMBA_CPU_FEATURES=_python("""
+        print(json.dumps(precompile._target()[1]))
+    """, tmp_path) + ",+prefer-128-bit")
+    assert other["ok"] and other["cached"] and other["features"].endswith(",+prefer-128-bit")
+    got = _python("""
+        print(json.dumps({"cached": precompile.cached("onestep")}))
+    """, tmp_path)
+    assert got == {"cached": False}

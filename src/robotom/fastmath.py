@@ -41,6 +41,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from . import simd  # noqa: F401 - before any kernel compiles: 512-bit vectors where the CPU has them
+
 #: P(u) of atan z = z + z u P(u) on |z| <= tan(pi/8), lowest degree first
 ATAN_P = (
     -0.3333333333333332, 0.19999999999998722, -0.14285714285525364, 0.11111111096591576,

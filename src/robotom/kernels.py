@@ -52,8 +52,9 @@ from .fastmath import atan, sincos
 
 TWO_OVER_PI = 2.0 / math.pi
 #: the most pairs (controller, scene) that the rollout kernel steps side by side, one per
-#: SIMD lane (ten 256-bit vectors; :func:`_lanes` picks the block's width)
-BLOCK = 40
+#: SIMD lane (ten 512-bit vectors, :mod:`robotom.simd`; :func:`_lanes` picks the block's width;
+#: README "Speed" has the widths measured)
+BLOCK = 80
 
 #: body code of the paper's three-wheeled car (:mod:`robotom.worlds.car`)
 CAR_BODY = 0
@@ -248,9 +249,10 @@ def _advance_lanes(body, st, o, dt, vmax, third):
 def _lanes(n_pairs, n_threads):
     """Pairs per block of :func:`rollout_kernel`: at most :data:`BLOCK`, a multiple of 8 lanes
     (whole vectors), and as many blocks as a multiple of the threads where that rounding allows,
-    so that no thread waits for a last block (40 candidates on an even number of lights with two
-    threads: one block of 40 per light; on one light, 2 of 24; on an odd number from 5 on, the
-    rounding leaves one block over: lanes that are not whole vectors were measured slower)."""
+    so that no thread waits for a last block (40 candidates with two threads: on 4, 12 or 20
+    lights blocks of 80, two lights each; on 2 lights 2 of 40; on one light, 2 of 24; on an odd
+    number from 5 on, the rounding leaves one block over: lanes that are not whole vectors were
+    measured slower)."""
     n_blocks = (n_pairs + BLOCK - 1) // BLOCK
     n_blocks = ((n_blocks + n_threads - 1) // n_threads) * n_threads
     per = (n_pairs + n_blocks - 1) // n_blocks

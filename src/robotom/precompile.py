@@ -76,14 +76,30 @@ def compile_now(name: str) -> None:
     calls[name]()
 
 
+def _target() -> tuple[str, str]:
+    """The CPU name and features this process compiles for: the last two of Numba's
+    ``magic_tuple``, part of every cache entry's key (without starting Numba's compiler)."""
+    import llvmlite.binding as ll
+    from numba.core import codegen, config
+
+    name = config.CPU_NAME if config.CPU_NAME is not None else ll.get_host_cpu_name()
+    features = config.CPU_FEATURES if config.CPU_FEATURES is not None else codegen.get_host_cpu_features()
+    return name, features
+
+
 def cached(name: str) -> bool:
-    """Whether Numba's cache holds kernel ``name`` (any signature; unknown counts as cached)."""
+    """Whether Numba's cache holds kernel ``name`` compiled for this process's CPU features (any
+    signature; unknown counts as cached). An entry for other features (another machine sharing
+    the folder, or :mod:`robotom.simd` turned off) is one Numba would not load."""
     import importlib
 
     module, attr = DISPATCHERS[name]
     try:
         dispatcher = getattr(importlib.import_module(module), attr)
-        return bool(dispatcher._cache._cache_file._load_index())  # {} when absent or stale
+        index = dispatcher._cache._cache_file._load_index()  # {} when absent or stale
+        target = _target()
+        # a key is (signature, (triple, cpu name, features), hashes)
+        return any(tuple(key[1][1:]) == target for key in index)
     except Exception:  # noqa: BLE001 - Numba's private layout changed: behave as before
         return True
 
