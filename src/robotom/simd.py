@@ -9,8 +9,10 @@ compiles with (``numba.core.config.CPU_FEATURES``, the value of
 ``NUMBA_CPU_FEATURES``). It changes no number: the kernels' loops are
 element by element (no reductions across lanes, no fused multiply-adds, no
 reassociation), so every lane computes the same operations in the same
-order at either width; ``tests/test_kernels.py`` checks it on the kernels'
-outputs. Measured: the rollout kernel 5-15 % faster (``robotom bench``).
+order at either width; ``tests/test_simd.py`` checks it on every kernel's
+outputs. Measured: the rollout kernel about 5 % faster in blocks of 40
+lanes, 10-15 % in blocks of 80 (:data:`robotom.kernels.BLOCK`); the other
+kernels gain nothing (README, "Speed").
 
 It acts only where nothing else has decided:
 
