@@ -63,6 +63,7 @@ def test_robotom_asks_numba_for_wide_vectors_unless_told_otherwise() -> None:
 OUTPUTS = """
 import hashlib, json
 import numpy as np
+from numba.core import config
 from robotom import rollout, tangents
 from robotom.controller import layer_sizes, n_params
 from robotom.placement import decode, random_placements
@@ -82,7 +83,7 @@ for env in ("car", "car-trap", "epuck"):
                   *tangents.onestep_jacobian(world, params[:6], layers, scene, track),
                   *tangents.rollout_jacobian(world, params[:6], layers, scene, 30)):
             h.update(np.ascontiguousarray(a).tobytes())
-print(json.dumps({"hash": h.hexdigest()}))
+print(json.dumps({"hash": h.hexdigest(), "features": config.CPU_FEATURES}))
 """
 
 
@@ -90,4 +91,6 @@ print(json.dumps({"hash": h.hexdigest()}))
 @pytest.mark.slow
 def test_wide_vectors_change_no_number() -> None:
     # every kernel, bit for bit, at 256 and at 512 bits (each compiled in its own process)
-    assert _python(OUTPUTS) == _python(OUTPUTS, ROBOTOM_WIDE_VECTORS="0")
+    wide, narrow = _python(OUTPUTS), _python(OUTPUTS, ROBOTOM_WIDE_VECTORS="0")
+    assert wide["features"].endswith(",-prefer-256-bit") and narrow["features"] is None  # two widths compiled
+    assert wide["hash"] == narrow["hash"]
