@@ -12,7 +12,8 @@ they would a world::
     register_strategy(MyStrategy())   # then ObserverConfig(strategy="mine")
 
 Built in: ``lm`` (the default), ``oe`` (output error), ``oe-warm`` (output error with warm
-starts from the smoothed track), ``paper``, ``islands``, ``restarts``, ``cmaes``.
+starts from the smoothed track), ``oe-steps`` (the same, with headings from
+the track's steps), ``paper``, ``islands``, ``restarts``, ``cmaes``.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from .cmaes import CMAConfig, CMAStrategy
 from .islands import IslandsStrategy
 from .lm import LMStrategy
 from .oe import OEStrategy
-from .oe_warm import OEWarmStrategy
+from .oe_warm import OEStepsStrategy, OEWarmStrategy
 from .paper import PaperStrategy
 from .restarts import RestartsStrategy
 
@@ -58,7 +59,8 @@ def strategy_names() -> tuple[str, ...]:
     return tuple(STRATEGIES)
 
 
-for _s in (LMStrategy(), OEStrategy(), OEWarmStrategy(), RestartsStrategy(), IslandsStrategy(), PaperStrategy(), CMAStrategy()):
+for _s in (LMStrategy(), OEStrategy(), OEWarmStrategy(), OEStepsStrategy(), RestartsStrategy(), IslandsStrategy(),
+           PaperStrategy(), CMAStrategy()):
     register_strategy(_s)
 
 __all__ = [

@@ -19,6 +19,16 @@ island's race on the island's horizon; the race keeps its better half as
 in ``oe``, so a warm start that does not fit the positions (the smoother
 is poor where an actor turns fast or drives backwards) is dropped like any
 random one.
+
+``oe-steps`` (:class:`OEStepsStrategy`) is the same with the warm models
+fitted to another reconstruction of the poses: the positions smoothed over
+five frames (:data:`robotom.smoothing.STEP_HALF_WINDOW`), and each heading
+the direction of the step to the next position, kept continuous from the
+start's heading, forwards or backwards (:func:`robotom.smoothing.step_headings`).
+A learned car-trap actor with large weights turns fast and reverses; with
+the exact poses in its warm fit ``oe-warm`` identifies those it otherwise
+fails on, and this reconstruction comes nearer them (README, "What a camera
+would see").
 """
 
 from __future__ import annotations
@@ -30,7 +40,7 @@ import numpy as np
 
 from ..errors import RobotomError
 from ..lm import lm_iterate
-from ..smoothing import smooth_track
+from ..smoothing import STEP_HALF_WINDOW, smooth_track, step_headings
 from .base import Bank, Problem
 from .lm import LMIsland, onestep_jacobian_fn, onestep_residual_fn, random_starts
 from .oe import OEIsland, OEStrategy, racers
@@ -47,11 +57,12 @@ class OEWarmIsland(OEIsland):
     warm_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))  #: (WARM,)
 
 
-def smoothable(track: np.ndarray) -> np.ndarray | None:
-    """The smoothed track, or ``None`` where a trajectory has too few reported frames to smooth
-    (then the warm models wait for the next phase and race as they are)."""
+def smoothable(track: np.ndarray, half: int | None = None) -> np.ndarray | None:
+    """The smoothed track (over ``half`` steps either side; None: the smoother's default), or
+    ``None`` where a trajectory has too few reported frames to smooth (then the warm models wait
+    for the next phase and race as they are)."""
     try:
-        return smooth_track(track)
+        return smooth_track(track) if half is None else smooth_track(track, half)
     except RobotomError:
         return None
 
@@ -84,7 +95,7 @@ class OEWarmStrategy(OEStrategy):
         copy of them in it (no randomness inside)."""
         sizes = [s.warm.shape[0] for s in islands]  # (every island of this strategy is an OEWarmIsland)
         params, damping = np.concatenate([s.warm for s in islands]), np.concatenate([s.warm_damping for s in islands])
-        smoothed = smoothable(bank.traj) if budget > 0 and params.shape[0] else None
+        smoothed = self.warm_track(bank) if budget > 0 and params.shape[0] else None
         if smoothed is not None:
             params, damping, _ = lm_iterate(params, damping, onestep_residual_fn(problem, bank, smoothed), budget,
                                             problem.config.lm,
@@ -102,6 +113,10 @@ class OEWarmStrategy(OEStrategy):
         return [OEWarmIsland(o.weights, o.damping, o.fitness, o.phases, pool=o.pool, pool_damping=o.pool_damping,
                              warm=w, warm_damping=d) for o, w, d in zip(out, warm, warm_d)]
 
+    def warm_track(self, bank: Bank) -> np.ndarray | None:
+        """The poses the warm models fit one step at a time (:func:`smoothable`)."""
+        return smoothable(bank.traj)
+
     def to_arrays(self, island: OEWarmIsland) -> dict[str, np.ndarray]:
         return {**super().to_arrays(island), "warm": island.warm, "warm_damping": island.warm_damping}
 
@@ -112,3 +127,12 @@ class OEWarmStrategy(OEStrategy):
                             pool_damping=base.pool_damping,
                             warm=warm.reshape(-1, base.weights.size),
                             warm_damping=np.asarray(arrays.get("warm_damping", np.zeros(0)), dtype=np.float64))
+
+
+class OEStepsStrategy(OEWarmStrategy):
+    name = "oe-steps"
+    description = "oe-warm with warm fits on headings from the track's steps, kept continuous from the start"
+
+    def warm_track(self, bank: Bank) -> np.ndarray | None:
+        smoothed = smoothable(bank.traj, STEP_HALF_WINDOW)
+        return None if smoothed is None else step_headings(smoothed, bank.scene.starts[:, 2])
