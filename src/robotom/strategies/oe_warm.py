@@ -40,7 +40,7 @@ import numpy as np
 
 from ..errors import RobotomError
 from ..lm import lm_iterate
-from ..smoothing import STEP_HALF_WINDOW, smooth_track, step_headings
+from ..smoothing import HALF_WINDOW, STEP_HALF_WINDOW, smooth_track, step_headings
 from .base import Bank, Problem
 from .lm import LMIsland, onestep_jacobian_fn, onestep_residual_fn, random_starts
 from .oe import OEIsland, OEStrategy, racers
@@ -57,12 +57,12 @@ class OEWarmIsland(OEIsland):
     warm_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))  #: (WARM,)
 
 
-def smoothable(track: np.ndarray, half: int | None = None) -> np.ndarray | None:
-    """The smoothed track (over ``half`` steps either side; None: the smoother's default), or
-    ``None`` where a trajectory has too few reported frames to smooth (then the warm models wait
-    for the next phase and race as they are)."""
+def smoothable(track: np.ndarray, half: int = HALF_WINDOW) -> np.ndarray | None:
+    """The smoothed track (over ``half`` steps either side), or ``None`` where a trajectory has too
+    few reported frames to smooth (then the warm models wait for the next phase and race as they
+    are)."""
     try:
-        return smooth_track(track) if half is None else smooth_track(track, half)
+        return smooth_track(track, half)
     except RobotomError:
         return None
 
