@@ -199,6 +199,11 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
     for k in ("straight_line", "tom_single", "tom_ensemble"):
         lines.append(f"  {k:<14} {h[k]['mean']:8.2f}" + (f" {near[k]['mean']:8.2f}" if near else ""))
     lines.append(f"  (actor's path extent {h['path_extent']:.1f} cm; {seconds:.1f} s)")
+    fitted = report.get("bank_fit")
+    if fitted is not None and "oracle" in fitted:
+        gap = fitted.get("search_gap")
+        lines.append(f"bank fit, mean distance from what the observer saw (cm): best model {fitted['tom_single']['mean']:.2f}, "
+                     f"the actor itself {fitted['oracle']['mean']:.2f}" + (f" (search gap {gap:.2f})" if gap is not None else ""))
     actor = report.get("actor", {})
     pred = actor.get("predictability")
     if pred is not None:
@@ -441,6 +446,10 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
         table = st.markdown_table(summary, label)
         table += "\n\nHeld-out error of the best model (cm), median (quartiles) over seeds, against trajectories in the bank:\n\n"
         table += st.trajectories_table(curves)
+        table += ("\n\nSearch or information: mean distance (cm) of the best model and of the actor itself from every "
+                  "position the observer saw in the bank, and the failed runs whose best model is more than "
+                  f"{st.SEARCH_GAP:g} times as far as the actor (the search missed a model the data allow):\n\n")
+        table += st.search_table(summary)
         paired = st.paired_exploration(rows)
         if paired:
             table += "\n\n" + st.paired_table(paired)

@@ -27,6 +27,11 @@ Both are chains of the public phase functions, which ``robotom study`` and
   actor's farthest distance from its start; ``approach``, the same three
   errors over the actor's approach to the light only (until it first comes
   within ``radius_cm`` of it, :func:`robotom.prediction.approach_error`);
+* ``bank_fit``: how well the best model, the ensemble, the straight line and
+  the actor itself reproduce the bank the observer saw (mean distance, cm,
+  to every reported position), and the best model's ``search_gap`` over the
+  actor's (:func:`fit_errors`): a poor search and an uninformative bank
+  look the same in the held-out error, and this tells them apart;
 * ``env``, ``seed``, ``config``, ``world``, ``version`` and the observer's
   per-cycle ``history``.
 """
@@ -338,6 +343,7 @@ def run(
     report["errors"] = ex.summary()
     report["exploitation"] = exploitation_report(ex, config)
     report["heldout"] = held_errors
+    report["bank_fit"] = bank_fit(world, actor, result, config)
     report["actor"] = {**actor_record, "predictability": predictability(actor_world(world, config.embodiment, exact=True), actor, held[0]),
                        **lives_in(world, config)}
     report["history"] = result.history
@@ -363,22 +369,46 @@ def observe(
     report["actor"] = {"spec": getattr(actor, "name", "controller"), "predictability": predictability(actor_world(world, config.embodiment, exact=True), actor, held[0]),
                        **lives_in(world, config)}
     report["heldout"] = held_errors
+    report["bank_fit"] = bank_fit(world, actor, result, config)
     report["history"] = result.history
     return Outcome(report, result)
 
 
-def fit_errors(world: World, result: EEAResult, scene: Scene, tracks: np.ndarray) -> dict[str, Any]:
-    """How well the models reproduce recorded tracks: per trajectory, the mean distance (cm)
-    between the free-running prediction and every reported position after the start."""
+def fit_errors(
+    world: World, result: EEAResult, scene: Scene, tracks: np.ndarray, oracle: np.ndarray | None = None
+) -> dict[str, Any]:
+    """How well the models reproduce the tracks: per trajectory, the mean distance (cm) between
+    the free-running prediction and every reported position after the start.
+
+    With ``oracle``, the actor's own paths ``(K, T + 1, 3)`` under ``scene`` (evaluation only:
+    no observer has them), the same for the actor itself, and ``search_gap``, the best model's
+    mean over the actor's (None where the actor's is 0, on exact poses). The actor's own
+    distance is the floor the tracker's noise sets (about 1.25 times its standard deviation);
+    a model far above it fits the track worse than the data allow, so its search did not
+    reach the actor's basin; a model near it with a large held-out error is one the bank
+    does not tell apart from the actor (README, "Search or information")."""
     pred = rollout(world, result.ensemble, result.layers, scene)
     sle = straight_line(scene, world.steps, mean_step_length(tracks, max(1, world.steps // 10)))
     seen = ~np.isnan(tracks[:, 1:, 0])
     out: dict[str, Any] = {}
-    for name, p in (("straight_line", sle), ("tom_single", pred[0]), ("tom_ensemble", ensemble_mean(pred))):
+    paths = [("straight_line", sle), ("tom_single", pred[0]), ("tom_ensemble", ensemble_mean(pred))]
+    if oracle is not None:
+        paths.append(("oracle", oracle))
+    for name, p in paths:
         d = np.linalg.norm(p[:, 1:, :2] - np.nan_to_num(tracks[:, 1:, :2]), axis=-1)
         per = (d * seen).sum(axis=1) / seen.sum(axis=1)
         out[name] = {"mean": float(per.mean()), "per_trajectory": [float(v) for v in per]}
+    if oracle is not None:
+        floor = out["oracle"]["mean"]
+        out["search_gap"] = out["tom_single"]["mean"] / floor if floor > 0 else None
     return out
+
+
+def bank_fit(world: World, actor: Actor, result: EEAResult, config: RunConfig) -> dict[str, Any]:
+    """:func:`fit_errors` on the bank the observer saw, beside the actor itself (in its own
+    body, without actuator noise, as exploitation's oracle): ``report.json``'s ``bank_fit``."""
+    body = actor_world(world, config.embodiment, exact=True)
+    return fit_errors(world, result, result.scene, result.trajectories, oracle=observe_actor(body, actor, result.scene))
 
 
 def fit(

@@ -15,6 +15,10 @@ records:
   baseline (:mod:`robotom.exploitation`), and ToM's gap to the oracle;
 * the rank correlation between the ensemble's disagreement and its actual
   error on the held-out lights (is the confidence estimate informative?);
+* how well the best model and the actor itself fit the bank the observer
+  saw (``report.json``'s ``bank_fit``), and so whether a failed run failed
+  in the search (:data:`SEARCH_GAP`, :func:`search_table`) or in what the
+  bank could tell;
 * the wall time of the observer, kept out of the result files (which are
   byte-identical for the same arguments): :func:`timings`.
 
@@ -43,6 +47,10 @@ from .worlds.base import World
 #: when its mean closest approach to the trap is at most this much larger
 #: (a millimetre, a fiftieth of the trap's radius)
 ENSEMBLE_RESOLUTION = 0.1
+#: a failed run is *search-bound* when its best model's mean distance to the bank's track is more
+#: than this many times the actor's own (:func:`search_bound`): the data allowed a model that
+#: much closer to what the observer saw, and the search did not find it
+SEARCH_GAP = 1.5
 
 
 @dataclass(frozen=True)
@@ -100,6 +108,9 @@ def run_one(world: World, actor: Actor, seed: int, config: RunConfig, threshold:
         "exploit_model_free": float(ex.errors["model_free"].mean()),
         "confidence_spearman": held["confidence"]["spearman"],
         "ensemble_members": held["confidence"]["members"],
+        "bank_fit_best": outcome.report["bank_fit"]["tom_single"]["mean"],
+        "bank_fit_oracle": outcome.report["bank_fit"]["oracle"]["mean"],
+        "search_gap": outcome.report["bank_fit"]["search_gap"],
         "heldout_by_trajectories": [h.get("heldout_best") for h in outcome.report["history"]],
         "predictability": outcome.report["actor"]["predictability"],
         "seconds": seconds,
@@ -170,9 +181,57 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                     np.mean([r["exploit_ensemble"] <= r["exploit_single"] + 1e-9 for r in rs])
                 ),
                 "confidence_spearman_median": _median([r["confidence_spearman"] for r in rs]),
+                **search_summary(rs),
             }
         )
     return out
+
+
+def search_bound(row: dict[str, Any], factor: float = SEARCH_GAP) -> bool | None:
+    """Whether a run's best model fits the bank worse than ``factor`` times the actor itself
+    does (its search did not reach a model the data allow); None where that is unknown (exact
+    poses, where the actor's own distance is 0, or a row of an older study)."""
+    gap = row.get("search_gap")
+    return None if gap is None else bool(gap > factor)
+
+
+def search_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per variant: median bank fit of the best model and of the actor itself (cm per reported
+    position), the median search gap, and how many failed runs are search-bound
+    (:func:`search_bound`) and how many are not (the bank does not tell the model from the
+    actor); None where the rows do not say."""
+    has = [r for r in rows if r.get("bank_fit_best") is not None]
+    failed = [r for r in has if not r["success"]]
+    bound = [search_bound(r) for r in failed]
+    known = [b for b in bound if b is not None]
+    return {
+        "bank_fit_best_median": _median([r["bank_fit_best"] for r in has]),
+        "bank_fit_oracle_median": _median([r["bank_fit_oracle"] for r in has]),
+        "search_gap_median": _median([r.get("search_gap") for r in has]),
+        "failed": len(failed) if has else None,
+        "failed_search_bound": sum(known) if known else (0 if has and not failed else None),
+        "failed_data_bound": len(known) - sum(known) if known else (0 if has and not failed else None),
+    }
+
+
+def search_table(summary: list[dict[str, Any]]) -> str:
+    """Markdown: per variant, how well the best model and the actor itself fit the bank, and
+    whether the failed runs failed in the search or in the data (:func:`search_summary`)."""
+    def f(x: Any) -> str:
+        return "-" if x is None else (str(x) if isinstance(x, int) else f"{x:.2f}")
+
+    lines = [
+        "| strategy/metric/exploration | bank fit: best model, median cm | bank fit: the actor itself, median cm | "
+        f"search gap, median | failed runs | of them, search gap over {SEARCH_GAP:g} | of them, not |",
+        "|" + "---|" * 7,
+    ]
+    for s in summary:
+        lines.append(
+            f"| {s['variant']} | {f(s.get('bank_fit_best_median'))} | {f(s.get('bank_fit_oracle_median'))} | "
+            f"{f(s.get('search_gap_median'))} | {f(s.get('failed'))} | {f(s.get('failed_search_bound'))} | "
+            f"{f(s.get('failed_data_bound'))} |"
+        )
+    return "\n".join(lines)
 
 
 def timings(rows: list[dict[str, Any]]) -> dict[str, float]:
