@@ -384,9 +384,11 @@ def fit_errors(
     no observer has them), the same for the actor itself, and ``search_gap``, the best model's
     mean over the actor's (None where the actor's is 0, on exact poses). The actor's own
     distance is the floor the tracker's noise sets (about 1.25 times its standard deviation);
-    a model far above it fits the track worse than the data allow, so its search did not
-    reach the actor's basin; a model near it with a large held-out error is one the bank
-    does not tell apart from the actor (README, "Search or information")."""
+    a model far above it fits the track worse than the data allow: its search did not reach
+    the actor's basin, or, for an actor outside the observer's model class (a hand-written
+    vehicle), the class cannot follow it that closely; a model near it with a large held-out
+    error is one the bank does not tell apart from the actor (README, "Search or
+    information")."""
     pred = rollout(world, result.ensemble, result.layers, scene)
     sle = straight_line(scene, world.steps, mean_step_length(tracks, max(1, world.steps // 10)))
     seen = ~np.isnan(tracks[:, 1:, 0])

@@ -189,8 +189,9 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def search_bound(row: dict[str, Any], factor: float = SEARCH_GAP) -> bool | None:
     """Whether a run's best model fits the bank worse than ``factor`` times the actor itself
-    does (its search did not reach a model the data allow); None where that is unknown (exact
-    poses, where the actor's own distance is 0, or a row of an older study)."""
+    does (its search did not reach a model the data allow, or the model class cannot follow an
+    actor that is not of it); None where that is unknown (exact poses, where the actor's own
+    distance is 0, or a row of an older study)."""
     gap = row.get("search_gap")
     return None if gap is None else bool(gap > factor)
 
