@@ -203,15 +203,15 @@ def search_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     actor); None where the rows do not say."""
     has = [r for r in rows if r.get("bank_fit_best") is not None]
     failed = [r for r in has if not r["success"]]
-    bound = [search_bound(r) for r in failed]
-    known = [b for b in bound if b is not None]
+    known = [b for b in (search_bound(r) for r in failed) if b is not None]
+    told = bool(has) and (bool(known) or not failed)  # no failure, or some that can be classified
     return {
         "bank_fit_best_median": _median([r["bank_fit_best"] for r in has]),
         "bank_fit_oracle_median": _median([r["bank_fit_oracle"] for r in has]),
         "search_gap_median": _median([r.get("search_gap") for r in has]),
         "failed": len(failed) if has else None,
-        "failed_search_bound": sum(known) if known else (0 if has and not failed else None),
-        "failed_data_bound": len(known) - sum(known) if known else (0 if has and not failed else None),
+        "failed_search_bound": sum(known) if told else None,
+        "failed_data_bound": len(known) - sum(known) if told else None,
     }
 
 
