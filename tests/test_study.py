@@ -10,6 +10,7 @@ from robotom.actors import load_actor
 from robotom.braitenberg import ACTORS
 from robotom.cli import main
 from robotom.config import scale_config
+from robotom.study import SEARCH_GAP, search_bound, search_summary
 from robotom.worlds import make_world
 
 
@@ -132,3 +133,38 @@ def test_a_study_compares_model_classes_side_by_side(tmp_path):
     data = json.loads((tmp_path / "study.json").read_text())
     assert [s["variant"] for s in data["summary"]] == ["oe-warm/position/eea", "oe-warm+lag/position/eea"]
     assert [row["model"] for row in data["rows"]] == ["network", "lag"]
+
+
+def test_failed_runs_are_split_into_search_and_data_bound():
+    def row(success, gap):
+        return {"success": success, "bank_fit_best": 0.63 * (gap or 1), "bank_fit_oracle": 0.63, "search_gap": gap}
+
+    rows = [row(True, 1.1), row(False, 5.0), row(False, SEARCH_GAP * 0.9), row(False, SEARCH_GAP * 1.01)]
+    s = search_summary(rows)
+    assert (s["failed"], s["failed_search_bound"], s["failed_data_bound"]) == (3, 2, 1)
+    assert s["bank_fit_oracle_median"] == pytest.approx(0.63)
+    assert search_bound(row(False, 2.0)) is True and search_bound(row(False, 1.2)) is False
+    # exact poses: the actor fits with 0 and nothing can be said
+    exact = [dict(row(False, None), bank_fit_oracle=0.0)]
+    assert search_bound(exact[0]) is None
+    assert search_summary(exact)["failed_search_bound"] is None and search_summary(exact)["failed"] == 1
+    # rows of an older study have no bank fit at all
+    assert search_summary([{"success": False}])["failed"] is None
+
+
+def test_study_reports_search_or_information(tmp_path):
+    r = CliRunner().invoke(
+        main,
+        ["study", "--env", "car", "--seeds", "2", "--scale", "smoke", "--actor", "helper_actors:seeker",
+         "--positions-only", "--position-noise", "0.5", "--out", str(tmp_path)],
+        catch_exceptions=False,
+    )
+    assert r.exit_code == 0, r.output
+    data = json.loads((tmp_path / "study.json").read_text())
+    for got in data["rows"]:
+        assert got["search_gap"] == pytest.approx(got["bank_fit_best"] / got["bank_fit_oracle"])
+    s = data["summary"][0]
+    assert s["failed"] == sum(not got["success"] for got in data["rows"])
+    assert s["failed_search_bound"] + s["failed_data_bound"] == s["failed"]
+    md = (tmp_path / "study.md").read_text()
+    assert "Search or information" in md and "| oe-warm/position/eea | " in md.split("Search or information")[1]
