@@ -200,7 +200,7 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
         lines.append(f"  {k:<14} {h[k]['mean']:8.2f}" + (f" {near[k]['mean']:8.2f}" if near else ""))
     lines.append(f"  (actor's path extent {h['path_extent']:.1f} cm; {seconds:.1f} s)")
     fitted = report.get("bank_fit")
-    if fitted is not None and "oracle" in fitted:
+    if fitted is not None:
         gap = fitted.get("search_gap")
         lines.append(f"bank fit, mean distance from what the observer saw (cm): best model {fitted['tom_single']['mean']:.2f}, "
                      f"the actor itself {fitted['oracle']['mean']:.2f}" + (f" (search gap {gap:.2f})" if gap is not None else ""))
