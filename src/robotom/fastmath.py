@@ -131,3 +131,8 @@ def sincos(x):
     sn = -sn if q >= 2.0 else sn
     cs = -cs if (q == 1.0 or q == 2.0) else cs
     return sn, cs
+
+
+from . import kernelcache as _kernelcache  # noqa: E402 - after the kernels it applies to
+
+_kernelcache.install(globals())  # cached kernels load without Numba's registry refresh

@@ -524,3 +524,8 @@ def _onestep_pair(idx, params, layers, poses, sensed, scratch, body, body_p, hea
     for t in range(n_t):
         v, turn = _body_step(body, dt, vmax, third, o[0, t], o[1, t])
         _residual(out, p, k, t, poses, v, turn, dt, sensed[k, n_in, t], sensed[k, n_in + 1, t], heading_scale)
+
+
+from . import kernelcache as _kernelcache  # noqa: E402 - after the kernels it applies to
+
+_kernelcache.install(globals())  # cached kernels load without Numba's registry refresh

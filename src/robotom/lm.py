@@ -117,13 +117,16 @@ def lm_iterate(
     for _ in range(iterations):
         if jacobian_fn is not None:
             r0, jac_rn = jacobian_fn(params)  # (I, R), (I, R, N)
-            ok = np.all(np.isfinite(jac_rn), axis=(1, 2)) & np.all(np.isfinite(r0), axis=1)
-            if not ok.all():  # (a copy of the Jacobian only when some row needs it)
-                jac_rn = np.where(ok[:, None, None], jac_rn, 0.0)
-                r0 = np.where(ok[:, None], r0, 0.0)
             with np.errstate(over="ignore", invalid="ignore"):  # an overflow is a rejected step (_solve)
                 a = np.matmul(jac_rn.transpose(0, 2, 1), jac_rn)
                 g = np.einsum("irn,ir->in", jac_rn, r0)
+            # A NaN or inf in a row's Jacobian or residuals reaches its J'J (the diagonal sums the
+            # squares) or its J'r (0 * inf is NaN), so checking the small products finds every such
+            # row; one whose products overflow from finite values is rejected as before.
+            ok = np.all(np.isfinite(a), axis=(1, 2)) & np.all(np.isfinite(g), axis=1)
+            if not ok.all():
+                a = np.where(ok[:, None, None], a, 0.0)
+                g = np.where(ok[:, None], g, 0.0)
         else:
             h = config.fd_step * (1.0 + np.abs(params))  # (I, N)
             probes = np.concatenate([params[:, None, :], params[:, None, :] + h[:, :, None] * eye], axis=1)

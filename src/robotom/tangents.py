@@ -523,3 +523,8 @@ def onestep_jacobian_reference(
     :func:`robotom.rollout.onestep_residuals_reference`, ``(P, K, T, 3, N)``."""
     return _central(lambda p: onestep_residuals_reference(world, p, layers, scene, traj, heading_scale),
                     params, step)
+
+
+from . import kernelcache as _kernelcache  # noqa: E402 - after the kernels it applies to
+
+_kernelcache.install(globals())  # cached kernels load without Numba's registry refresh
