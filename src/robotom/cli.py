@@ -204,6 +204,10 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
         gap = fitted.get("search_gap")
         lines.append(f"bank fit, mean distance from what the observer saw (cm): best model {fitted['tom_single']['mean']:.2f}, "
                      f"the actor itself {fitted['oracle']['mean']:.2f}" + (f" (search gap {gap:.2f})" if gap is not None else ""))
+    chosen = report.get("model_selection")
+    if chosen is not None:
+        scores = ", ".join(f"{m} {d:.2f}" if d is not None else f"{m} -" for m, d in chosen["bank_distance"].items())
+        lines.append(f"model class chosen from the bank: {chosen['chosen']} (best model's mean distance from what the observer saw, cm: {scores})")
     actor = report.get("actor", {})
     pred = actor.get("predictability")
     if pred is not None:
@@ -409,7 +413,7 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @ITERATIONS
 @SCALE
 @click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
-@click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: network, lag, delay.")
+@click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: network, lag, delay, lag+delay, and auto (the class chosen from the bank in each run).")
 @HIDDEN
 @observation_options
 @actor_options
@@ -450,6 +454,9 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
                   "position the observer saw in the bank, and the failed runs whose best model is more than "
                   f"{st.SEARCH_GAP:g} times as far as the actor (the search missed a model the data allow):\n\n")
         table += st.search_table(summary)
+        chosen = st.selection_table(summary)
+        if chosen:
+            table += "\n\nThe model class chosen from the bank (`--model auto`), and the share of those runs that succeeded:\n\n" + chosen
         paired = st.paired_exploration(rows)
         if paired:
             table += "\n\n" + st.paired_table(paired)
@@ -497,6 +504,10 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
     for k in ("straight_line", "tom_single", "tom_ensemble"):
         lines.append(f"  {k:<14} {f[k]['mean']:8.2f}")
     lines.append(f"  ({seconds:.1f} s)")
+    chosen = outcome.report.get("model_selection")
+    if chosen is not None:
+        lines.append(f"model class chosen: {chosen['chosen']} (" + ", ".join(
+            f"{m} {d:.2f}" if d is not None else f"{m} -" for m, d in chosen["bank_distance"].items()) + " cm)")
     click.echo("\n".join(lines), err=True)
     click.echo(f"wrote {place.path}/report.json, models/", err=True)
 

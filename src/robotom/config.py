@@ -31,7 +31,7 @@ from .embodiment import EmbodimentConfig
 from .errors import RobotomError
 from .exploitation import ExploitConfig
 from .observation import ObservationConfig
-from .observer_config import ObserverConfig
+from .observer_config import AUTO_CLASSES, AUTO_MODEL, ObserverConfig
 from .strategies import get_strategy
 
 SCALES = ("smoke", "quick", "paper")
@@ -148,6 +148,10 @@ def configure(config: RunConfig, strategy: str | None = None, **observer: Any) -
     if unknown:
         raise RobotomError(f"unknown observer setting(s) {', '.join(unknown)}")
     fields.update({k: v for k, v in observer.items() if v is not None})
+    if fields.get("model") == AUTO_MODEL:  # the plain network's EEA, then the class chosen from the bank
+        fields.update(model=AUTO_CLASSES[0], select_models=AUTO_CLASSES)
+    elif "model" in fields:
+        fields.setdefault("select_models", ())
     return dataclasses.replace(config, observer=dataclasses.replace(config.observer, **fields))
 
 

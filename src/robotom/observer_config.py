@@ -25,6 +25,10 @@ EXPLORATIONS = ("eea", "random")
 #: (the same with a first-order lag on each output: state, for actors whose motors lag) and the
 #: delayed network (the same reading its sensors a fitted number of steps late), and both
 MODELS = MODEL_CLASSES
+#: ``--model auto``: the EEA with the plain network, then each of these classes fitted to the final
+#: bank and the one that follows it most closely kept (:mod:`robotom.selection`)
+AUTO_MODEL = "auto"
+AUTO_CLASSES = ("network", "lag", "delay")
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,9 @@ class ObserverConfig:
     lm_iterations: int = 40  #: "lm", "oe": iterations per estimation phase
     oe_starts: int = 32  #: "oe": random starts racing in each island, halved after each phase
     cma: CMAConfig = CMAConfig()  #: "cmaes": the CMA-ES settings
+    #: model classes fitted to the final bank besides ``model``'s EEA, the one whose best model
+    #: follows the bank most closely kept (:mod:`robotom.selection`; ``--model auto``); () none
+    select_models: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         strategy = get_strategy(self.strategy)  # an unknown name fails here
@@ -61,6 +68,11 @@ class ObserverConfig:
             raise RobotomError(f"unknown metric {self.metric!r} (known: {', '.join(ALL_METRICS)})")
         if self.model not in MODELS:
             raise RobotomError(f"unknown model class {self.model!r} (known: {', '.join(MODELS)})")
+        bad = [m for m in self.select_models if m not in MODELS]
+        if bad:
+            raise RobotomError(f"unknown model class {bad[0]!r} to select among (known: {', '.join(MODELS)})")
+        if self.select_models and self.model not in self.select_models:
+            raise RobotomError(f"the model classes to select among ({', '.join(self.select_models)}) must include the EEA's, {self.model!r}")
         if self.exploration not in EXPLORATIONS:
             raise RobotomError(f"unknown exploration {self.exploration!r} (known: {', '.join(EXPLORATIONS)})")
         if self.trajectories < 1:

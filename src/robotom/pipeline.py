@@ -32,6 +32,9 @@ Both are chains of the public phase functions, which ``robotom study`` and
   to every reported position), and the best model's ``search_gap`` over the
   actor's (:func:`fit_errors`): a poor search and an uninformative bank
   look the same in the held-out error, and this tells them apart;
+* ``model_selection``, with ``--model auto`` only: each candidate class's
+  ``bank_distance`` (cm, the best model's mean distance to every reported
+  position) and the class ``chosen`` (:mod:`robotom.selection`);
 * ``env``, ``seed``, ``config``, ``world``, ``version`` and the observer's
   per-cycle ``history``.
 """
@@ -57,7 +60,7 @@ from .exploitation import ExploitResult, exploit, oracle_gap
 from . import runfolder
 from .observation import observe_track
 from .placement import decode, random_placements, scene_generator
-from .prediction import APPROACH_RADIUS, approach_error, ensemble_mean, ensemble_spread, mean_step_length, prediction_error, straight_line
+from .prediction import APPROACH_RADIUS, approach_error, ensemble_mean, ensemble_spread, mean_step_length, prediction_error, straight_line, track_distance
 from .rollout import rollout
 from .worlds.base import Scene, World
 from .progress import Progress
@@ -73,7 +76,7 @@ class Outcome:
 #: the generators one seed becomes, in the order they are spawned (a
 #: SeedSequence's i-th child does not depend on how many follow, so adding
 #: one at the end leaves the others' numbers as they were)
-GENERATORS = ("actor", "observer", "heldout", "observation", "motors")
+GENERATORS = ("actor", "observer", "heldout", "observation", "motors", "selection")
 
 
 def generators(seed: int | np.random.SeedSequence) -> dict[str, np.random.Generator]:
@@ -224,8 +227,15 @@ def observer_phase(
     hooks: Sequence[Hook] = (),
     tracker_rng: np.random.Generator | None = None,
     motor_rng: np.random.Generator | None = None,
+    selection_rng: np.random.Generator | None = None,
 ) -> tuple[EEAResult, dict[str, Any]]:
     """Steps 2-3: EEA against ``actor``, then its held-out errors (:func:`heldout_errors`).
+
+    With ``config.observer.select_models`` (``--model auto``) the models are
+    those of the class that follows the final bank most closely
+    (:func:`robotom.selection.select_class`, its fits drawn from
+    ``selection_rng``), and the held-out errors gain ``model_selection``
+    (:func:`run` and :func:`observe` move it to the report's top level).
 
     The actor runs as it lives (:func:`actor_runner`, actuator noise from
     ``motor_rng``); the observer sees it through ``config.observation``
@@ -244,7 +254,25 @@ def observer_phase(
     see = tracker(world, config, tracker_rng)
     act = actor_runner(world, actor, config, motor_rng)
     result = Observer(world, config.observer).run(lambda s: see(s, act(s)), rng, chain)
-    return result, heldout_errors(world, result, *heldout, exact=config.observation.exact)
+    result, selection = choose_class(world, config, result, selection_rng, progress)
+    errors = heldout_errors(world, result, *heldout, exact=config.observation.exact)
+    if selection is not None:
+        errors["model_selection"] = selection
+    return result, errors
+
+
+def choose_class(
+    world: World, config: RunConfig, result: EEAResult, rng: np.random.Generator | None, progress: Progress | None = None
+) -> tuple[EEAResult, dict[str, Any] | None]:
+    """:func:`robotom.selection.select_class` where ``config.observer.select_models`` asks for it
+    (``--model auto``); else ``result`` and None."""
+    if not config.observer.select_models:
+        return result, None
+    if rng is None:
+        raise RobotomError("choosing the model class needs a generator")
+    from .selection import select_class
+
+    return select_class(world, config.observer, result, rng, progress)
 
 
 def tracker(world: World, config: RunConfig, rng: np.random.Generator | None) -> Callable[[Scene, np.ndarray], np.ndarray]:
@@ -336,13 +364,16 @@ def run(
     held = heldout_phase(world, actor, config, gens["heldout"])
     result, held_errors = observer_phase(
         world, actor, config, gens["observer"], held, progress, checkpoint,
-        tracker_rng=gens["observation"], motor_rng=gens["motors"],
+        tracker_rng=gens["observation"], motor_rng=gens["motors"], selection_rng=gens["selection"],
     )
     ex = exploit_phase(world, actor, result, config, progress, motor_rng=gens["motors"])
     report = base_report(world, seed, config, "run")
     report["errors"] = ex.summary()
     report["exploitation"] = exploitation_report(ex, config)
+    selection = held_errors.pop("model_selection", None)
     report["heldout"] = held_errors
+    if selection is not None:
+        report["model_selection"] = selection
     report["bank_fit"] = bank_fit(world, actor, result, config)
     report["actor"] = {**actor_record, "predictability": predictability(actor_world(world, config.embodiment, exact=True), actor, held[0]),
                        **lives_in(world, config)}
@@ -363,12 +394,15 @@ def observe(
     held = heldout_phase(world, actor, config, gens["heldout"])
     result, held_errors = observer_phase(
         world, actor, config, gens["observer"], held, progress, checkpoint,
-        tracker_rng=gens["observation"], motor_rng=gens["motors"],
+        tracker_rng=gens["observation"], motor_rng=gens["motors"], selection_rng=gens["selection"],
     )
     report = base_report(world, seed, config, "observe")
     report["actor"] = {"spec": getattr(actor, "name", "controller"), "predictability": predictability(actor_world(world, config.embodiment, exact=True), actor, held[0]),
                        **lives_in(world, config)}
+    selection = held_errors.pop("model_selection", None)
     report["heldout"] = held_errors
+    if selection is not None:
+        report["model_selection"] = selection
     report["bank_fit"] = bank_fit(world, actor, result, config)
     report["history"] = result.history
     return Outcome(report, result)
@@ -391,14 +425,12 @@ def fit_errors(
     information")."""
     pred = rollout(world, result.ensemble, result.layers, scene)
     sle = straight_line(scene, world.steps, mean_step_length(tracks, max(1, world.steps // 10)))
-    seen = ~np.isnan(tracks[:, 1:, 0])
     out: dict[str, Any] = {}
     paths = [("straight_line", sle), ("tom_single", pred[0]), ("tom_ensemble", ensemble_mean(pred))]
     if oracle is not None:
         paths.append(("oracle", oracle))
     for name, p in paths:
-        d = np.linalg.norm(p[:, 1:, :2] - np.nan_to_num(tracks[:, 1:, :2]), axis=-1)
-        per = (d * seen).sum(axis=1) / seen.sum(axis=1)
+        per = track_distance(p, tracks)
         out[name] = {"mean": float(per.mean()), "per_trajectory": [float(v) for v in per]}
     if oracle is not None:
         floor = out["oracle"]["mean"]
@@ -437,6 +469,7 @@ def fit(
     gens = generators(seed)
     hooks: list[Hook] = [ProgressHook(progress)] if progress is not None else []
     result = Replay(world, config.observer, recorded.scene, recorded.tracks).fit(gens["observer"], hooks)
+    result, selection = choose_class(world, config, result, gens["selection"], progress)
     report = base_report(world, seed, config, "fit")
     report["tracks"] = {
         "file": source,
@@ -447,6 +480,8 @@ def fit(
         "headings": recorded.headings,
     }
     report["fit"] = fit_errors(world, result, recorded.scene, recorded.tracks)
+    if selection is not None:
+        report["model_selection"] = selection
     report["history"] = result.history
     return Outcome(report, result)
 

@@ -80,6 +80,15 @@ def prediction_error(pred: np.ndarray, actual: np.ndarray) -> np.ndarray:
     return np.linalg.norm(pred[..., 1:, :2] - actual[..., 1:, :2], axis=-1).mean(axis=-1)
 
 
+def track_distance(pred: np.ndarray, tracks: np.ndarray) -> np.ndarray:
+    """Per trajectory mean distance ``(K,)`` between (x, y) paths ``(K, T + 1, >=2)`` and what a
+    tracker reported ``(K, T + 1, >=2)``, over the reported positions after the start (frames the
+    tracker did not report are NaN and skipped)."""
+    seen = ~np.isnan(tracks[:, 1:, 0])
+    d = np.linalg.norm(pred[:, 1:, :2] - np.nan_to_num(tracks[:, 1:, :2]), axis=-1)
+    return (d * seen).sum(axis=1) / seen.sum(axis=1)
+
+
 #: cm: the approach ends when the actor first comes this close to the light
 APPROACH_RADIUS = 5.0
 

@@ -111,6 +111,7 @@ def run_one(world: World, actor: Actor, seed: int, config: RunConfig, threshold:
         "bank_fit_best": outcome.report["bank_fit"]["tom_single"]["mean"],
         "bank_fit_oracle": outcome.report["bank_fit"]["oracle"]["mean"],
         "search_gap": outcome.report["bank_fit"]["search_gap"],
+        "model_chosen": (outcome.report.get("model_selection") or {}).get("chosen"),
         "heldout_by_trajectories": [h.get("heldout_best") for h in outcome.report["history"]],
         "predictability": outcome.report["actor"]["predictability"],
         "seconds": seconds,
@@ -182,9 +183,34 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 ),
                 "confidence_spearman_median": _median([r["confidence_spearman"] for r in rs]),
                 **search_summary(rs),
+                **selection_summary(rs),
             }
         )
     return out
+
+
+def selection_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """With ``--model auto``: how often each class was chosen, and the success rate of the runs
+    that chose it (:mod:`robotom.selection`); nothing for runs of one class."""
+    chosen = [r.get("model_chosen") for r in rows]
+    if not any(chosen):
+        return {}
+    counts = {m: chosen.count(m) for m in dict.fromkeys(c for c in chosen if c)}
+    success = {m: float(np.mean([r["success"] for r in rows if r.get("model_chosen") == m])) for m in counts}
+    return {"models_chosen": counts, "success_by_model": success}
+
+
+def selection_table(summary: list[dict[str, Any]]) -> str:
+    """Markdown: per variant that chose its class from the bank, the classes chosen and how those runs
+    fared; "" where no variant did."""
+    rows = [s for s in summary if s.get("models_chosen")]
+    if not rows:
+        return ""
+    lines = ["| strategy/metric/exploration | class chosen: runs (success) |", "|---|---|"]
+    for s in rows:
+        parts = [f"{m} {n} ({100 * s['success_by_model'][m]:.0f}%)" for m, n in s["models_chosen"].items()]
+        lines.append(f"| {s['variant']} | {', '.join(parts)} |")
+    return "\n".join(lines)
 
 
 def search_bound(row: dict[str, Any], factor: float = SEARCH_GAP) -> bool | None:

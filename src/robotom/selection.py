@@ -1,0 +1,110 @@
+"""Choosing the model class from the data (``--model auto``).
+
+The observer's model classes (:data:`robotom.controller.MODEL_CLASSES`)
+are nested: a lagged network with lags of 0 and a delayed network with a
+delay of 0 are the plain network. Which one an actor needs (motors that
+lag, sensors read late, neither) is not known in advance, and a richer
+class than the actor needs is a harder search. With
+:attr:`~robotom.observer_config.ObserverConfig.select_models` the EEA runs
+with the configured class (the plain network, for ``auto``), choosing the
+lights as ever; then every other class is fitted to the final bank with the
+same schedule and budget (:class:`robotom.eea.Replay`: the bank grown one
+trajectory per cycle, in the order the EEA observed them), and the class
+whose best model's free-running paths follow the bank most closely (mean
+distance to every reported position, :func:`robotom.prediction.track_distance`:
+what the observer saw, nothing else) is kept, with its ensemble.
+
+A class replaces the one chosen so far only if it follows the bank at
+least :data:`MARGIN` (5 %) and :data:`MARGIN_CM` closer: between classes
+that fit about equally, the EEA's own (the simpler, for ``auto``) stays.
+The rule was set on seeds 0-4 of the learned car and a few seeds of the
+hand-written actors with lag and delay (README, "Choosing the class from
+the data"); the studies there measure it on 20 seeds.
+
+The extra fits cost one observer's estimation each: ``auto`` takes about
+three times the plain network's time. Nothing of the EEA changes (its
+lights, its trajectories, its history); the chosen class's models replace
+the EEA's in the result. ``report.json``'s ``model_selection`` says what
+each class scored and which was kept.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+import numpy as np
+
+from .eea import EEAResult, Hook, Replay
+from .observer_config import ObserverConfig
+from .prediction import track_distance
+from .rollout import rollout
+from .worlds.base import World
+
+#: a class replaces the chosen one only if its bank distance is this much lower, relatively ...
+MARGIN = 0.05
+#: ... and by at least this many cm
+MARGIN_CM = 0.01
+
+
+def bank_distance(world: World, result: EEAResult) -> float:
+    """Mean distance (cm) of ``result``'s best model's free-running paths from every position
+    reported in its bank (the same as ``report.json``'s ``bank_fit.tom_single.mean``)."""
+    pred = rollout(world, result.models[:1], result.layers, result.scene)[0]
+    return float(track_distance(pred, result.trajectories).mean())
+
+
+class _Progress(Hook):
+    """``progress("model CLASS", cycles done, cycles)`` after every cycle of a class's fit."""
+
+    def __init__(self, progress: Callable[[str, int, int], None], model: str) -> None:
+        self.progress, self.label = progress, f"model {model}"
+
+    def after_cycle(self, observer: Any, state: Any) -> None:
+        self.progress(self.label, state.cycle, observer.config.trajectories)
+
+
+def fit_class(world: World, config: ObserverConfig, result: EEAResult, model: str, rng: np.random.Generator,
+              progress: Callable[[str, int, int], None] | None = None) -> EEAResult:
+    """Models of class ``model`` fitted to ``result``'s bank, with ``config``'s strategy, schedule and
+    budget (:class:`robotom.eea.Replay`)."""
+    cfg = dataclasses.replace(config, model=model, select_models=())
+    hooks = [_Progress(progress, model)] if progress is not None else []
+    return Replay(world, cfg, result.scene, result.trajectories).fit(rng, hooks)
+
+
+def better(candidate: float, chosen: float) -> bool:
+    """Whether a bank distance ``candidate`` beats ``chosen`` by :data:`MARGIN` and :data:`MARGIN_CM`."""
+    return bool(np.isfinite(candidate)) and (
+        not np.isfinite(chosen) or (candidate <= (1.0 - MARGIN) * chosen and chosen - candidate >= MARGIN_CM)
+    )
+
+
+def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: np.random.Generator,
+                 progress: Callable[[str, int, int], None] | None = None) -> tuple[EEAResult, dict[str, Any]]:
+    """The EEA's ``result`` with the models of the class that follows its bank most closely, among
+    ``config.select_models`` (see the module docstring), and what the choice was made of.
+
+    Each class's fit draws from its own child of ``rng``, in ``select_models``' order, so adding a
+    class does not change the others' fits. Returns ``result`` itself where it is kept."""
+    scores: dict[str, float] = {config.model: bank_distance(world, result)}
+    fits: dict[str, EEAResult] = {config.model: result}
+    others = [m for m in config.select_models if m != config.model]
+    for model, child in zip(others, rng.spawn(len(others))):
+        fits[model] = fit_class(world, config, result, model, child, progress)
+        scores[model] = bank_distance(world, fits[model])
+    chosen = config.model
+    for model in others:
+        if better(scores[model], scores[chosen]):
+            chosen = model
+    record = {
+        "candidates": list(config.select_models),
+        "bank_distance": {m: (scores[m] if np.isfinite(scores[m]) else None) for m in config.select_models},
+        "chosen": chosen,
+        "margin": MARGIN,
+        "margin_cm": MARGIN_CM,
+    }
+    if chosen == config.model:
+        return result, record
+    pick = fits[chosen]
+    return dataclasses.replace(result, models=pick.models, fitness=pick.fitness, members=pick.members), record

@@ -1,0 +1,138 @@
+"""Choosing the model class from the data, ``--model auto`` (src/robotom/selection.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from robotom import pipeline, selection
+from robotom.actors import load_actor
+from robotom.cli import main
+from robotom.config import RunConfig, configure, from_dict, scale_config
+from robotom.errors import RobotomError
+from robotom.observer_config import AUTO_CLASSES, ObserverConfig
+from robotom.study import selection_summary, selection_table
+from robotom.worlds import make_world
+
+
+def _quick(env: str, **observer) -> RunConfig:
+    return configure(scale_config("quick", env), **observer)
+
+
+def test_auto_is_the_plain_networks_eea_then_every_class():
+    cfg = _quick("car", model="auto").observer
+    assert cfg.model == "network" and cfg.select_models == AUTO_CLASSES
+    back = from_dict(RunConfig, json.loads(json.dumps(_quick("car", model="auto").to_dict())))
+    assert back.observer.select_models == AUTO_CLASSES
+    # naming a class afterwards is a plain run of that class
+    assert configure(_quick("car", model="auto"), model="lag").observer.select_models == ()
+    with pytest.raises(RobotomError, match="unknown model class 'lagg'"):
+        ObserverConfig(select_models=("network", "lagg"))
+    with pytest.raises(RobotomError, match="must include the EEA's"):
+        ObserverConfig(model="network", select_models=("lag", "delay"))
+
+
+def test_a_class_replaces_the_chosen_one_only_by_a_margin():
+    assert selection.better(0.5, 1.0)
+    assert not selection.better(0.97, 1.0)  # within 5 %: the simpler class stays
+    assert not selection.better(0.0009, 0.001)  # 10 % closer, but by a micrometre
+    assert selection.better(3.0, float("inf"))  # a class whose models blew up loses
+    assert not selection.better(float("nan"), 1.0)
+
+
+def test_a_lagged_actor_gets_the_lagged_network_and_is_predicted_better():
+    world = make_world("car")
+    actor = load_actor("robotom.braitenberg:car_seeker_lag()", world)
+    auto = pipeline.observe(world, actor, 0, _quick("car", model="auto"))
+    plain = pipeline.observe(world, actor, 0, _quick("car"))
+    chosen = auto.report["model_selection"]
+    assert chosen["chosen"] == "lag"
+    scores = chosen["bank_distance"]
+    assert set(scores) == set(AUTO_CLASSES)
+    assert scores["lag"] < 0.5 * scores["network"]
+    # the chosen models are lagged networks, and they predict the held-out lights better
+    assert auto.eea.models.shape[1] == plain.eea.models.shape[1] + 2
+    assert auto.report["heldout"]["tom_single"]["mean"] < 0.5 * plain.report["heldout"]["tom_single"]["mean"]
+    # the network's score is the plain run's own bank fit: the EEA is the same
+    assert scores["network"] == pytest.approx(plain.report["bank_fit"]["tom_single"]["mean"], rel=1e-12)
+    assert auto.report["history"] == plain.report["history"]
+
+
+def test_a_memoryless_actor_keeps_the_network_and_nothing_of_the_run_changes(learned_actor):
+    world = make_world("car")
+    actor, _ = learned_actor("car", 1)
+    auto = pipeline.observe(world, actor, 1, _quick("car", model="auto"))
+    plain = pipeline.observe(world, actor, 1, _quick("car"))
+    assert auto.report["model_selection"]["chosen"] == "network"
+    assert np.array_equal(auto.eea.models, plain.eea.models)
+    assert auto.report["heldout"] == plain.report["heldout"]
+    assert "model_selection" not in plain.report
+
+
+def test_the_choice_is_reproducible_and_drawn_apart_from_the_run():
+    world = make_world("car")
+    actor = load_actor("robotom.braitenberg:car_seeker_lag()", world)
+    cfg = dataclasses.replace(_quick("car", model="auto"), observer=dataclasses.replace(
+        _quick("car", model="auto").observer, trajectories=4))
+    a = pipeline.observe(world, actor, 3, cfg)
+    b = pipeline.observe(world, actor, 3, cfg)
+    assert a.report["model_selection"] == b.report["model_selection"]
+    assert np.array_equal(a.eea.models, b.eea.models)
+
+
+def test_the_command_line_says_which_class_it_chose(tmp_path):
+    out = tmp_path / "auto"
+    r = CliRunner().invoke(main, ["observe", "--env", "car", "--actor", "robotom.braitenberg:car_seeker_lag()",
+                                  "--scale", "smoke", "--model", "auto", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "model class chosen from the bank:" in r.output
+    report = json.loads((out / "report.json").read_text())
+    assert report["model_selection"]["chosen"] in AUTO_CLASSES
+    assert report["config"]["observer"]["select_models"] == list(AUTO_CLASSES)
+    bad = CliRunner().invoke(main, ["observe", "--env", "car", "--actor", "robotom.braitenberg:car_seeker",
+                                    "--scale", "smoke", "--model", "automatic", "--out", str(tmp_path / "bad")])
+    assert bad.exit_code != 0 and "Traceback" not in bad.output
+    assert "automatic" in bad.output and not (tmp_path / "bad").exists()
+
+
+def test_fit_chooses_the_class_of_recorded_tracks(tmp_path):
+    from robotom.placement import decode, random_placements
+    from robotom.actors import observe_actor
+
+    world = make_world("car")
+    actor = load_actor("robotom.braitenberg:car_seeker_lag()", world)
+    rng = np.random.default_rng(2)
+    scene = decode(world, random_placements(world, 6, rng))
+    poses = observe_actor(world, actor, scene)
+    rows = ["trajectory,t,x,y,light_x,light_y"]
+    for k in range(len(scene)):
+        for t in range(poses.shape[1]):
+            rows.append(f"{k},{t * world.dt:.6f},{poses[k, t, 0]:.9f},{poses[k, t, 1]:.9f},"
+                        f"{scene.lights[k, 0]:.9f},{scene.lights[k, 1]:.9f}")
+    csv = tmp_path / "tracks.csv"
+    csv.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "fitted"
+    r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(csv), "--model", "auto", "--iterations", "10", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "model class chosen: lag" in r.output
+    report = json.loads((out / "report.json").read_text())
+    assert report["model_selection"]["chosen"] == "lag"
+    assert "motor_lag" in json.loads((out / "models" / "best.json").read_text())
+
+
+def test_a_study_counts_the_classes_chosen():
+    rows = [
+        {"variant": "v", "model_chosen": "lag", "success": True},
+        {"variant": "v", "model_chosen": "lag", "success": False},
+        {"variant": "v", "model_chosen": "network", "success": True},
+    ]
+    s = selection_summary(rows)
+    assert s == {"models_chosen": {"lag": 2, "network": 1}, "success_by_model": {"lag": 0.5, "network": 1.0}}
+    assert selection_summary([{"variant": "v", "model_chosen": None, "success": True}]) == {}
+    table = selection_table([{"variant": "v", **s}, {"variant": "w"}])
+    assert "| v | lag 2 (50%), network 1 (100%) |" in table and "| w |" not in table
+    assert selection_table([{"variant": "w"}]) == ""
