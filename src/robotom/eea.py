@@ -63,6 +63,8 @@ class EEAResult:
     history: list[dict[str, Any]]  #: one entry per cycle
     trace: np.ndarray  #: best bank distance per trajectory, every budget unit
     cycle_best: np.ndarray  #: (cycles, N_w) the best model after each cycle
+    #: how the models' class was chosen from the bank (:mod:`robotom.selection`, ``--model auto``); None: it was not
+    selection: dict[str, Any] | None = None
 
     def controllers(self, world: str) -> list[Controller]:
         return [Controller(world, self.layers, m) for m in self.models]

@@ -234,8 +234,7 @@ def observer_phase(
     With ``config.observer.select_models`` (``--model auto``) the models are
     those of the class that follows the final bank most closely
     (:func:`robotom.selection.select_class`, its fits drawn from
-    ``selection_rng``), and the held-out errors gain ``model_selection``
-    (:func:`run` and :func:`observe` move it to the report's top level).
+    ``selection_rng``), and the result's ``selection`` says how it was chosen.
 
     The actor runs as it lives (:func:`actor_runner`, actuator noise from
     ``motor_rng``); the observer sees it through ``config.observation``
@@ -254,20 +253,17 @@ def observer_phase(
     see = tracker(world, config, tracker_rng)
     act = actor_runner(world, actor, config, motor_rng)
     result = Observer(world, config.observer).run(lambda s: see(s, act(s)), rng, chain)
-    result, selection = choose_class(world, config, result, selection_rng, progress)
-    errors = heldout_errors(world, result, *heldout, exact=config.observation.exact)
-    if selection is not None:
-        errors["model_selection"] = selection
-    return result, errors
+    result = choose_class(world, config, result, selection_rng, progress)
+    return result, heldout_errors(world, result, *heldout, exact=config.observation.exact)
 
 
 def choose_class(
     world: World, config: RunConfig, result: EEAResult, rng: np.random.Generator | None, progress: Progress | None = None
-) -> tuple[EEAResult, dict[str, Any] | None]:
+) -> EEAResult:
     """:func:`robotom.selection.select_class` where ``config.observer.select_models`` asks for it
-    (``--model auto``); else ``result`` and None."""
+    (``--model auto``); else ``result``."""
     if not config.observer.select_models:
-        return result, None
+        return result
     if rng is None:
         raise RobotomError("choosing the model class needs a generator")
     from .selection import select_class
@@ -370,10 +366,9 @@ def run(
     report = base_report(world, seed, config, "run")
     report["errors"] = ex.summary()
     report["exploitation"] = exploitation_report(ex, config)
-    selection = held_errors.pop("model_selection", None)
     report["heldout"] = held_errors
-    if selection is not None:
-        report["model_selection"] = selection
+    if result.selection is not None:
+        report["model_selection"] = result.selection
     report["bank_fit"] = bank_fit(world, actor, result, config)
     report["actor"] = {**actor_record, "predictability": predictability(actor_world(world, config.embodiment, exact=True), actor, held[0]),
                        **lives_in(world, config)}
@@ -399,10 +394,9 @@ def observe(
     report = base_report(world, seed, config, "observe")
     report["actor"] = {"spec": getattr(actor, "name", "controller"), "predictability": predictability(actor_world(world, config.embodiment, exact=True), actor, held[0]),
                        **lives_in(world, config)}
-    selection = held_errors.pop("model_selection", None)
     report["heldout"] = held_errors
-    if selection is not None:
-        report["model_selection"] = selection
+    if result.selection is not None:
+        report["model_selection"] = result.selection
     report["bank_fit"] = bank_fit(world, actor, result, config)
     report["history"] = result.history
     return Outcome(report, result)
@@ -469,7 +463,7 @@ def fit(
     gens = generators(seed)
     hooks: list[Hook] = [ProgressHook(progress)] if progress is not None else []
     result = Replay(world, config.observer, recorded.scene, recorded.tracks).fit(gens["observer"], hooks)
-    result, selection = choose_class(world, config, result, gens["selection"], progress)
+    result = choose_class(world, config, result, gens["selection"], progress)
     report = base_report(world, seed, config, "fit")
     report["tracks"] = {
         "file": source,
@@ -480,8 +474,8 @@ def fit(
         "headings": recorded.headings,
     }
     report["fit"] = fit_errors(world, result, recorded.scene, recorded.tracks)
-    if selection is not None:
-        report["model_selection"] = selection
+    if result.selection is not None:
+        report["model_selection"] = result.selection
     report["history"] = result.history
     return Outcome(report, result)
 

@@ -24,7 +24,7 @@ the data"); the studies there measure it on 20 seeds.
 The extra fits cost one observer's estimation each: ``auto`` takes about
 three times the plain network's time. Nothing of the EEA changes (its
 lights, its trajectories, its history); the chosen class's models replace
-the EEA's in the result. ``report.json``'s ``model_selection`` says what
+the EEA's in the result. The result's ``selection`` (``report.json``'s ``model_selection``) says what
 each class scored and which was kept.
 """
 
@@ -81,12 +81,13 @@ def better(candidate: float, chosen: float) -> bool:
 
 
 def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: np.random.Generator,
-                 progress: Callable[[str, int, int], None] | None = None) -> tuple[EEAResult, dict[str, Any]]:
+                 progress: Callable[[str, int, int], None] | None = None) -> EEAResult:
     """The EEA's ``result`` with the models of the class that follows its bank most closely, among
-    ``config.select_models`` (see the module docstring), and what the choice was made of.
+    ``config.select_models`` (see the module docstring), and what the choice was made of as its
+    ``selection``.
 
     Each class's fit draws from its own child of ``rng``, in ``select_models``' order, so adding a
-    class does not change the others' fits. Returns ``result`` itself where it is kept."""
+    class does not change the others' fits. Where the EEA's class is kept, so are its models."""
     scores: dict[str, float] = {config.model: bank_distance(world, result)}
     fits: dict[str, EEAResult] = {config.model: result}
     others = [m for m in config.select_models if m != config.model]
@@ -105,6 +106,6 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
         "margin_cm": MARGIN_CM,
     }
     if chosen == config.model:
-        return result, record
+        return dataclasses.replace(result, selection=record)
     pick = fits[chosen]
-    return dataclasses.replace(result, models=pick.models, fitness=pick.fitness, members=pick.members), record
+    return dataclasses.replace(result, models=pick.models, fitness=pick.fitness, members=pick.members, selection=record)
