@@ -47,6 +47,7 @@ from .cli_options import (
     exploration_names,
     LIGHT_ANGLES,
     HIDDEN,
+    REFITS,
     MODEL,
     actor_options,
     observation_options,
@@ -284,17 +285,18 @@ def _run_into(place: Any, world: Any, scale: str, work: Any, **report: Any) -> t
 @EXPLORATION
 @MODEL
 @HIDDEN
+@REFITS
 @observation_options
 @actor_options
 @LIGHT_ANGLES
-def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
+def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
     """Actor learning, then EEA, then exploitation; writes OUT/report.json."""
     from . import pipeline
 
     from .outdir import Output
 
     world = _world(env)
-    config = _configure(scale, env, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model, hidden=hidden)
+    config = _configure(scale, env, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model, hidden=hidden, refits=refits)
     with Output(out) as place:  # checked and locked before any work
         _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(place, world, scale, lambda bar: pipeline.run(world, seed, config, bar))
@@ -317,9 +319,10 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @EXPLORATION
 @MODEL
 @HIDDEN
+@REFITS
 @observation_options
 @actor_options
-def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, observation: dict[str, Any], embodiment: dict[str, Any]) -> None:
+def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, observation: dict[str, Any], embodiment: dict[str, Any]) -> None:
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
@@ -329,7 +332,7 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
     world = _world(env)
     config = _configure(
         scale, env, strategy, observation, embodiment, trajectories=trajectories, generations=generations, metric=metric,
-        exploration=exploration, lm_iterations=iterations, model=model, hidden=hidden,
+        exploration=exploration, lm_iterations=iterations, model=model, hidden=hidden, refits=refits,
     )
     with Output(out) as place:  # checked and locked before any work
         actor = load_actor(actor_spec, world, timeout=actor_timeout)
@@ -415,10 +418,11 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
 @click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: network, lag, delay, lag+delay, and auto (the class chosen from the bank in each run).")
 @HIDDEN
+@REFITS
 @observation_options
 @actor_options
 @LIGHT_ANGLES
-def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, hidden, observation, embodiment, light_angles) -> None:
+def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, hidden, refits, observation, embodiment, light_angles) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
     from .actors import load_actor
@@ -427,7 +431,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     from .progress import TerminalProgress
 
     world = _world(env)
-    config = _configure(scale, env, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden)
+    config = _configure(scale, env, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, refits=refits)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration], model or [obs.model])
     with Output(out, "study") if out is not None else contextlib.nullcontext() as place:  # checked and locked before any work
@@ -480,7 +484,8 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
 @STRATEGY
 @MODEL
 @HIDDEN
-def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None) -> None:
+@REFITS
+def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None) -> None:
     """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""
     from . import pipeline
     from .outdir import Output
@@ -492,7 +497,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
 
     # recorded tracks are never exact poses: the output-error fit unless another strategy is named
     observation = {"positions_only": None if recorded.headings else True}
-    config = _configure(scale, env, strategy or NOISY_DEFAULT_STRATEGY, observation, lm_iterations=iterations, model=model, hidden=hidden)
+    config = _configure(scale, env, strategy or NOISY_DEFAULT_STRATEGY, observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits)
     with Output(out) as place:  # checked and locked before any work
         _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(

@@ -58,6 +58,7 @@ class LayerSizes(click.ParamType):
 #: the widest hidden layer the command line takes (a network of this width already has
 #: thousands of weights: more than a dozen trajectories can identify)
 MAX_HIDDEN = 64
+REFITS = click.option("--refits", type=click.IntRange(min=0), default=None, help="After the EEA, fit the models' class to the final bank this many more times from fresh starts and keep the fit that follows the bank most closely (with --model auto, among the classes too): a second search, for one more observer's time each. [default: 0]")
 HIDDEN = click.option("--hidden", type=LayerSizes(), default=None, help="The observer's models' hidden layers, e.g. 8 or 4,4 (wider models can approximate actors that are not networks of the default size, for more time per fit). [default: 4]")
 ACTOR_TIMEOUT = click.option("--actor-timeout", type=FiniteFloat(min=0, max=1e6, min_open=True), default=DEFAULT_ACTOR_TIMEOUT, show_default=True, metavar="S", help="Seconds one call of a MODULE:NAME actor may take before the run stops.")
 #: cm: how far from the origin a light, trap or start may be put (a plane of 10 km)

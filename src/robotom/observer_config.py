@@ -61,6 +61,9 @@ class ObserverConfig:
     #: model classes fitted to the final bank besides ``model``'s EEA, the one whose best model
     #: follows the bank most closely kept (:mod:`robotom.selection`; ``--model auto``); () none
     select_models: tuple[str, ...] = ()
+    #: more fits of ``model`` to the final bank from fresh starts, kept where one follows the bank
+    #: more closely than the EEA's models (and the other classes'): a second search (``--refits``)
+    refits: int = 0
 
     def __post_init__(self) -> None:
         strategy = get_strategy(self.strategy)  # an unknown name fails here
@@ -73,6 +76,8 @@ class ObserverConfig:
             raise RobotomError(f"unknown model class {bad[0]!r} to select among (known: {', '.join(MODELS)})")
         if self.select_models and self.model not in self.select_models:
             raise RobotomError(f"the model classes to select among ({', '.join(self.select_models)}) must include the EEA's, {self.model!r}")
+        if self.refits < 0:
+            raise RobotomError("refits must be at least 0")
         if self.exploration not in EXPLORATIONS:
             raise RobotomError(f"unknown exploration {self.exploration!r} (known: {', '.join(EXPLORATIONS)})")
         if self.trajectories < 1:

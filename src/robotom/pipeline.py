@@ -260,9 +260,9 @@ def observer_phase(
 def choose_class(
     world: World, config: RunConfig, result: EEAResult, rng: np.random.Generator | None, progress: Progress | None = None
 ) -> EEAResult:
-    """:func:`robotom.selection.select_class` where ``config.observer.select_models`` asks for it
-    (``--model auto``); else ``result``."""
-    if not config.observer.select_models:
+    """:func:`robotom.selection.select_class` where ``config.observer.select_models`` or ``refits``
+    ask for it (``--model auto``, ``--refits N``); else ``result``."""
+    if not (config.observer.select_models or config.observer.refits):
         return result
     if rng is None:
         raise RobotomError("choosing the model class needs a generator")

@@ -94,13 +94,20 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
     for model, child in zip(others, rng.spawn(len(others))):
         fits[model] = fit_class(world, config, result, model, child, progress)
         scores[model] = bank_distance(world, fits[model])
+    # the refits (``refits``): the EEA's class again from fresh starts, named "network#2", "network#3", ...
+    # (their generators spawned after the classes', so the classes' fits do not depend on them)
+    refits = [f"{config.model}#{i + 2}" for i in range(config.refits)]
+    for name, child in zip(refits, rng.spawn(len(refits))):
+        fits[name] = fit_class(world, config, result, config.model, child, progress)
+        scores[name] = bank_distance(world, fits[name])
     chosen = config.model
-    for model in others:
+    for model in [*others, *refits]:
         if better(scores[model], scores[chosen]):
             chosen = model
+    candidates = [*dict.fromkeys([config.model, *config.select_models]), *refits]
     record = {
-        "candidates": list(config.select_models),
-        "bank_distance": {m: (scores[m] if np.isfinite(scores[m]) else None) for m in config.select_models},
+        "candidates": candidates,
+        "bank_distance": {m: (scores[m] if np.isfinite(scores[m]) else None) for m in candidates},
         "chosen": chosen,
         "margin": MARGIN,
         "margin_cm": MARGIN_CM,
