@@ -136,3 +136,32 @@ def test_a_study_counts_the_classes_chosen():
     table = selection_table([{"variant": "v", **s}, {"variant": "w"}])
     assert "| v | lag 2 (50%), network 1 (100%) |" in table and "| w |" not in table
     assert selection_table([{"variant": "w"}]) == ""
+
+
+def test_refits_are_more_searches_that_leave_the_classes_fits_alone():
+    world = make_world("car")
+    actor = load_actor("robotom.braitenberg:car_seeker_lag()", world)
+    auto = pipeline.observe(world, actor, 0, _quick("car", model="auto"))
+    more = pipeline.observe(world, actor, 0, _quick("car", model="auto", refits=2))
+    record = more.report["model_selection"]
+    assert record["candidates"] == ["network", "lag", "delay", "network#2", "network#3"]
+    # the classes' fits draw before the refits': the same scores with or without them
+    for m in AUTO_CLASSES:
+        assert record["bank_distance"][m] == auto.report["model_selection"]["bank_distance"][m]
+    # the refits are fresh searches of the network, not copies of the EEA's
+    assert record["bank_distance"]["network#2"] != record["bank_distance"]["network"]
+    assert record["bank_distance"]["network#2"] != record["bank_distance"]["network#3"]
+    # the one kept follows the bank at least as closely as auto's choice
+    best = record["bank_distance"][record["chosen"]]
+    assert best <= auto.report["model_selection"]["bank_distance"][auto.report["model_selection"]["chosen"]]
+
+
+def test_refits_alone_refit_the_named_class(learned_actor):
+    world = make_world("car")
+    actor, _ = learned_actor("car", 1)
+    out = pipeline.observe(world, actor, 1, _quick("car", refits=1))
+    record = out.report["model_selection"]
+    assert record["candidates"] == ["network", "network#2"]
+    assert record["chosen"] in record["candidates"]
+    with pytest.raises(RobotomError, match="refits must be at least 0"):
+        ObserverConfig(refits=-1)
