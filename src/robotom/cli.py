@@ -178,6 +178,11 @@ def main() -> None:
     """
 
 
+def _scores(selection: dict[str, Any]) -> str:
+    """``report.json``'s ``model_selection`` as ``"network 6.44, lag 0.84, ..."`` (``-``: a class whose models blew up)."""
+    return ", ".join(f"{m} {d:.2f}" if d is not None else f"{m} -" for m, d in selection["bank_distance"].items())
+
+
 def _summary(report: dict[str, Any], seconds: float) -> None:
     lines = []
     if "errors" in report:
@@ -207,8 +212,7 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
                      f"the actor itself {fitted['oracle']['mean']:.2f}" + (f" (search gap {gap:.2f})" if gap is not None else ""))
     chosen = report.get("model_selection")
     if chosen is not None:
-        scores = ", ".join(f"{m} {d:.2f}" if d is not None else f"{m} -" for m, d in chosen["bank_distance"].items())
-        lines.append(f"model class chosen from the bank: {chosen['chosen']} (best model's mean distance from what the observer saw, cm: {scores})")
+        lines.append(f"model class chosen from the bank: {chosen['chosen']} (best model's mean distance from what the observer saw, cm: {_scores(chosen)})")
     actor = report.get("actor", {})
     pred = actor.get("predictability")
     if pred is not None:
@@ -511,8 +515,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
     lines.append(f"  ({seconds:.1f} s)")
     chosen = outcome.report.get("model_selection")
     if chosen is not None:
-        lines.append(f"model class chosen: {chosen['chosen']} (" + ", ".join(
-            f"{m} {d:.2f}" if d is not None else f"{m} -" for m, d in chosen["bank_distance"].items()) + " cm)")
+        lines.append(f"model class chosen: {chosen['chosen']} ({_scores(chosen)} cm)")
     click.echo("\n".join(lines), err=True)
     click.echo(f"wrote {place.path}/report.json, models/", err=True)
 
