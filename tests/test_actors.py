@@ -176,13 +176,14 @@ def test_a_factory_gives_every_trajectory_a_fresh_actor():
     assert not np.allclose(traj[0], traj[1])  # without a factory the state carries over
 
 
-def test_the_lagged_and_delayed_seekers_are_not_the_memoryless_one():
+def test_the_lagged_delayed_and_slow_seekers_are_not_the_memoryless_one():
     from robotom.worlds import Scene
 
     world = make_world("car")
     scene = Scene.make([[100.0, 50.0]])
     plain = observe_actor(world, load_actor("robotom.braitenberg:car_seeker", world), scene)
-    for spec in ("robotom.braitenberg:car_seeker_lag()", "robotom.braitenberg:car_seeker_delay()"):
+    for spec in ("robotom.braitenberg:car_seeker_lag()", "robotom.braitenberg:car_seeker_delay()",
+                 "robotom.braitenberg:car_seeker_slow()"):
         other = observe_actor(world, load_actor(spec, world), scene)
         assert np.abs(other - plain).max() > 1.0, spec
         np.testing.assert_array_equal(other, observe_actor(world, load_actor(spec, world), scene))
@@ -197,3 +198,15 @@ def test_a_bad_factory_is_a_one_line_error(spec, fragment):
     r = CliRunner().invoke(main, ["simulate", "--env", "car", "--controller", spec, "--light", "100", "50"])
     assert r.exit_code == 2 and fragment in r.stderr and "Traceback" not in r.output, r.output
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_slow_sensors_filter_the_readings():
+    from robotom.braitenberg import SensorLag
+
+    seen = []
+    slow = SensorLag(lambda s: seen.append(np.array(s)) or [0.0, 0.0], 0.8)
+    for reading in ([1.0, 0.0], [0.0, 1.0], [0.0, 1.0]):
+        slow(np.array(reading))
+    np.testing.assert_allclose(seen, [[1.0, 0.0], [0.8, 0.2], [0.64, 0.36]])
+    with pytest.raises(ValueError):
+        SensorLag(lambda s: s, 1.0)

@@ -25,7 +25,13 @@ represent exactly:
   0.8 (each output moves a fifth of the way to its command per step,
   :class:`MotorLag`);
 * ``car_seeker_delay()``, ``epuck_seeker_delay()``: the seekers acting on
-  the sensor reading of two steps before (:class:`SensorDelay`).
+  the sensor reading of two steps before (:class:`SensorDelay`);
+* ``car_seeker_slow()``: the car seeker with slow sensors, each reading a
+  first-order filter of the light it senses (:class:`SensorLag`, 0.8): a
+  state none of the observer's classes holds (the lagged network lags its
+  outputs, the delayed one reads old values unfiltered), so it measures
+  what the observer makes of an actor outside its classes (README, "Actors
+  with state").
 """
 
 from __future__ import annotations
@@ -87,6 +93,21 @@ class SensorDelay:
         return self.actor(self.past[0])
 
 
+class SensorLag:
+    """``actor`` whose sensors are slow: it acts on ``f = lag * f + (1 - lag) * reading`` each
+    step, ``f`` starting at the first reading."""
+
+    def __init__(self, actor, lag: float = 0.8) -> None:
+        if not 0.0 <= lag < 1.0:
+            raise ValueError("lag must be in [0, 1)")
+        self.actor, self.lag, self.f = actor, float(lag), None
+
+    def __call__(self, s: np.ndarray) -> list[float]:
+        s = np.array(s, dtype=np.float64)
+        self.f = s if self.f is None else self.lag * self.f + (1.0 - self.lag) * s
+        return self.actor(self.f)
+
+
 def car_seeker_lag() -> MotorLag:
     return MotorLag(car_seeker, 0.8)
 
@@ -101,6 +122,10 @@ def car_seeker_delay() -> SensorDelay:
 
 def epuck_seeker_delay() -> SensorDelay:
     return SensorDelay(epuck_seeker, 2)
+
+
+def car_seeker_slow() -> SensorLag:
+    return SensorLag(car_seeker, 0.8)
 
 
 #: name -> world, for the study and the tests
