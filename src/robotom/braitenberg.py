@@ -30,8 +30,8 @@ represent exactly:
   first-order filter of the light it senses (:class:`SensorLag`, 0.8): a
   state none of the observer's classes holds (the lagged network lags its
   outputs, the delayed one reads old values unfiltered), so it measures
-  what the observer makes of an actor outside its classes (README, "Actors
-  with state").
+  what the observer makes of an actor outside its classes (README,
+  "Choosing the class from the data").
 """
 
 from __future__ import annotations
