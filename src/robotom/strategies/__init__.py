@@ -13,7 +13,8 @@ they would a world::
 
 Built in: ``lm`` (the default), ``oe`` (output error), ``oe-warm`` (output error with warm
 starts from the smoothed track), ``oe-steps`` (the same, with headings from
-the track's steps), ``paper``, ``islands``, ``restarts``, ``cmaes``.
+the track's steps), ``oe-eiv`` (``oe-steps`` whose warm models are fitted by
+errors in variables, :mod:`robotom.eiv`), ``paper``, ``islands``, ``restarts``, ``cmaes``.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from .cmaes import CMAConfig, CMAStrategy
 from .islands import IslandsStrategy
 from .lm import LMStrategy
 from .oe import OEStrategy
-from .oe_warm import OEStepsStrategy, OEWarmStrategy
+from .oe_warm import OEEIVStrategy, OEStepsStrategy, OEWarmStrategy
 from .paper import PaperStrategy
 from .restarts import RestartsStrategy
 
@@ -59,7 +60,8 @@ def strategy_names() -> tuple[str, ...]:
     return tuple(STRATEGIES)
 
 
-for _s in (LMStrategy(), OEStrategy(), OEWarmStrategy(), OEStepsStrategy(), RestartsStrategy(), IslandsStrategy(),
+for _s in (LMStrategy(), OEStrategy(), OEWarmStrategy(), OEStepsStrategy(), OEEIVStrategy(), RestartsStrategy(),
+           IslandsStrategy(),
            PaperStrategy(), CMAStrategy()):
     register_strategy(_s)
 

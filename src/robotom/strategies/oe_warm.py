@@ -29,6 +29,12 @@ A learned car-trap actor with large weights turns fast and reverses; with
 the exact poses in its warm fit ``oe-warm`` identifies those it otherwise
 fails on, and this reconstruction comes nearer them (README, "What a camera
 would see").
+
+``oe-eiv`` (:class:`OEEIVStrategy`) is ``oe-steps`` whose warm models, once
+the bank holds :data:`EIV_FROM` trajectories, are fitted by errors in
+variables (:mod:`robotom.eiv`): weights and every pose together, from the
+reconstruction, so that the reconstruction's errors in the model's inputs
+are fitted away instead of biasing it.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .. import eiv
 from ..errors import RobotomError
 from ..lm import lm_iterate
 from ..smoothing import HALF_WINDOW, STEP_HALF_WINDOW, smooth_track, step_headings
@@ -97,9 +104,7 @@ class OEWarmStrategy(OEStrategy):
         params, damping = np.concatenate([s.warm for s in islands]), np.concatenate([s.warm_damping for s in islands])
         smoothed = self.warm_track(bank) if budget > 0 and params.shape[0] else None
         if smoothed is not None:
-            params, damping, _ = lm_iterate(params, damping, onestep_residual_fn(problem, bank, smoothed), budget,
-                                            problem.config.lm,
-                                            jacobian_fn=onestep_jacobian_fn(problem, bank, smoothed))
+            params, damping = self.fit_warm(problem, bank, smoothed, params, damping, budget)
         cuts = np.cumsum([0, *sizes])
         warm = [params[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
         warm_d = [damping[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
@@ -116,6 +121,14 @@ class OEWarmStrategy(OEStrategy):
     def warm_track(self, bank: Bank) -> np.ndarray | None:
         """The poses the warm models fit one step at a time (:func:`smoothable`)."""
         return smoothable(bank.traj)
+
+    def fit_warm(self, problem: Problem, bank: Bank, poses: np.ndarray, params: np.ndarray, damping: np.ndarray,
+                 budget: int) -> tuple[np.ndarray, np.ndarray]:
+        """The warm models ``params`` ``(W, N)`` after one phase's fit to the reconstructed ``poses``:
+        ``budget`` one-step Levenberg-Marquardt iterations; their weights and dampings."""
+        params, damping, _ = lm_iterate(params, damping, onestep_residual_fn(problem, bank, poses), budget,
+                                        problem.config.lm, jacobian_fn=onestep_jacobian_fn(problem, bank, poses))
+        return params, damping
 
     def to_arrays(self, island: OEWarmIsland) -> dict[str, np.ndarray]:
         return {**super().to_arrays(island), "warm": island.warm, "warm_damping": island.warm_damping}
@@ -136,3 +149,29 @@ class OEStepsStrategy(OEWarmStrategy):
     def warm_track(self, bank: Bank) -> np.ndarray | None:
         smoothed = smoothable(bank.traj, STEP_HALF_WINDOW)
         return None if smoothed is None else step_headings(smoothed, bank.scene.starts[:, 2])
+
+
+#: ``oe-eiv`` fits its warm models by errors in variables once the bank has this many trajectories
+EIV_FROM = 3
+
+
+class OEEIVStrategy(OEStepsStrategy):
+    name = "oe-eiv"
+    description = "oe-steps with warm models fitted by errors in variables (weights and every pose together)"
+
+    def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
+        # the joint fit's iterations (each a one-step Jacobian and four one-step evaluations per
+        # warm model) on top of oe-steps' race
+        stages = len(eiv.STAGES) * eiv.STAGE_ITERATIONS / max(1, config.lm_iterations)
+        return super().evaluations_per_unit(config, n_weights) + WARM * 5 * stages
+
+    def fit_warm(self, problem: Problem, bank: Bank, poses: np.ndarray, params: np.ndarray, damping: np.ndarray,
+                 budget: int) -> tuple[np.ndarray, np.ndarray]:
+        """Once the bank has :data:`EIV_FROM` trajectories, the warm models' weights and every pose
+        fitted together (:func:`robotom.eiv.eiv_fit`, from the reconstruction ``poses``, its stages
+        in place of ``budget``); before that, and for a model with state (a lag or a delay: its step
+        depends on more than the pose), ``oe-steps``' one-step fit."""
+        if len(bank) < EIV_FROM or problem.config.model != "network":
+            return super().fit_warm(problem, bank, poses, params, damping, budget)
+        fitted, _, _ = eiv.eiv_fit(problem.world, problem.layers, bank.scene, params, bank.traj, poses)
+        return fitted, damping
