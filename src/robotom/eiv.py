@@ -167,14 +167,13 @@ def _cost(r: np.ndarray, poses: np.ndarray, z: np.ndarray, seen: np.ndarray, q: 
     return np.where(np.isfinite(c), c, np.inf)
 
 
-def lm_step(world: World, layers: Sequence[int], scene: Scene, params: np.ndarray, poses: np.ndarray,
+def lm_step(world: World, layers: Sequence[int], scene: Scene, params: np.ndarray, p: np.ndarray,
             z: np.ndarray, seen: np.ndarray, q: float, damping: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One damped Gauss-Newton (Levenberg-Marquardt) step of :func:`eiv_fit`'s objective for every
-    model: the weights' steps ``(P, N)``, the poses' ``(P, K, T, 3)`` (for ``p_1 .. p_T``) and whether
-    each is finite. It solves ``(J'J + damping diag(J'J)) step = -J'r`` through the structure of
+    model at its poses ``p`` ``(P, K, T + 1, 3)``: the weights' steps ``(P, N)``, the poses'
+    ``(P, K, T, 3)`` (for ``p_1 .. p_T``) and whether each is finite. It solves ``(J'J + damping diag(J'J)) step = -J'r`` through the structure of
     ``J'J`` (module docstring): the same step as a dense solve (``tests/test_eiv.py``)."""
     n_p, n_w = params.shape
-    p = poses
     scale = SCALE / q
     obs_w = seen[:, 1:].astype(np.float64)  # (K, T): an observation's weight at p_{t+1}
     r, jw, g = _terms(world, params, layers, scene, p)
@@ -242,9 +241,10 @@ def eiv_fit(
     z = np.where(seen[..., None], track[:, :, :2], 0.0)
     p = np.broadcast_to(np.asarray(poses, dtype=np.float64), (n_p, *track.shape)).copy()
     p[:, :, 0] = scene.starts
+    res = _residuals(world, params, layers, scene, p)  # each model's residuals where it stands
     cost = np.full(n_p, np.inf)
     for q in stages:
-        cost = _cost(_residuals(world, params, layers, scene, p), p, z, seen, q)
+        cost = _cost(res, p, z, seen, q)
         damping = np.full(n_p, INIT_DAMPING)
         for _ in range(iterations):
             live = damping < MAX_DAMPING
@@ -252,13 +252,15 @@ def eiv_fit(
                 break
             dw, dp, ok = np.zeros_like(params), np.zeros_like(p[:, :, 1:]), live.copy()
             dw[live], dp[live], ok[live] = lm_step(world, layers, scene, params[live], p[live], z, seen, q, damping[live])
-            trial_w = params + dw
-            trial_p = p.copy()
-            trial_p[:, :, 1:] += dp
-            new = _cost(_residuals(world, trial_w, layers, scene, trial_p), trial_p, z, seen, q)
+            trial_w = params[live] + dw[live]
+            trial_p = p[live].copy()
+            trial_p[:, :, 1:] += dp[live]
+            trial_r = _residuals(world, trial_w, layers, scene, trial_p)  # only the models still moving
+            new = cost.copy()
+            new[live] = _cost(trial_r, trial_p, z, seen, q)
             accept = ok & (new < cost)
-            params = np.where(accept[:, None], trial_w, params)
-            p = np.where(accept[:, None, None, None], trial_p, p)
+            took = accept[live]
+            params[accept], p[accept], res[accept] = trial_w[took], trial_p[took], trial_r[took]
             cost = np.where(accept, new, cost)
             damping = np.where(accept, np.maximum(damping / ACCEPT_FACTOR, MIN_DAMPING),
                                np.where(live, damping * REJECT_FACTOR, damping))
