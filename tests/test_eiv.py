@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from robotom import eiv
+from robotom import eiv, pipeline
 from robotom.actors import observe_actor
-from robotom.config import RunConfig, configure
+from robotom.config import ObserverConfig, RunConfig, configure
 from robotom.errors import RobotomError
 from robotom.lm import lm_iterate
 from robotom.observation import ObservationConfig, observe_track
@@ -17,6 +17,7 @@ from robotom.rollout import rollout
 from robotom.smoothing import STEP_HALF_WINDOW, smooth_track, step_headings
 from robotom.strategies import Bank, Problem, get_strategy
 from robotom.strategies.lm import onestep_residual_fn
+from robotom.strategies.oe_warm import carried_poses
 from robotom.worlds import make_world
 from robotom.worlds.car import CarWorld
 
@@ -123,8 +124,9 @@ def test_oe_eiv_fits_a_model_with_state_as_oe_steps_does(filmed):
     start = np.random.default_rng(4).uniform(0, 0.9, (2, problem.n_weights))
     got = get_strategy("oe-eiv").fit_warm(problem, bank, rebuilt, start, np.full(2, 1e-2), 3)
     want = get_strategy("oe-steps").fit_warm(problem, bank, rebuilt, start, np.full(2, 1e-2), 3)
-    for g, w in zip(got, want):
+    for g, w in zip(got[:2], want[:2]):
         np.testing.assert_array_equal(g, w)
+    assert got[2] is None and want[2] is None  # no poses fitted: none to carry
     # a memoryless model is fitted jointly instead: not the one-step fit
     plain = Problem(world, actor.layers, configure(RunConfig(), "oe-eiv").observer)
     start = start[:, : plain.n_weights]
@@ -164,3 +166,103 @@ def test_a_step_is_the_dense_levenberg_marquardt_step(filmed):
     step = -np.linalg.solve(a + damping * np.diag(np.diag(a)), jac.T @ residuals(x0))
     np.testing.assert_allclose(dw[0], step[:n], rtol=1e-4, atol=1e-6 * np.abs(step).max())
     np.testing.assert_allclose(dp[0].ravel(), step[n:], rtol=1e-4, atol=1e-6 * np.abs(step).max())
+
+
+@pytest.fixture(scope="module")
+def trap_car_filmed():
+    """The trap car of seed 3 (weights up to 92: it turns up to a radian a step and reverses) filmed
+    at 0.5 cm on six lights, its exact poses, the reconstruction, and ten held-out lights."""
+    world = make_world("car-trap")
+    actor = pipeline.actor_phase(world, RunConfig(), pipeline.generators(3)["actor"])[0]
+    rng = np.random.default_rng(5)
+    scene = decode(world, random_placements(world, 6, rng))
+    held_scene = decode(world, random_placements(world, 10, rng))
+    true = observe_actor(world, actor, scene)
+    track = observe_track(true, ObservationConfig(position_noise=0.5, positions_only=True), world.dt, rng)
+    rebuilt = step_headings(smooth_track(track, STEP_HALF_WINDOW), scene.starts[:, 2])
+    return world, actor, scene, true, track, rebuilt, held_scene, observe_actor(world, actor, held_scene)
+
+
+def test_a_warm_model_keeps_the_poses_its_last_fit_found(trap_car_filmed):
+    """Started again from the reconstruction, the joint fit drags even the actor's own weights to a
+    one-step fit of the reconstruction's errors; started from poses that agree with them (here the
+    exact poses of the first five trajectories, as a previous phase's fit leaves them, and the
+    reconstruction's for the sixth, new one), it keeps them."""
+    world, actor, scene, true, track, rebuilt, held_scene, held = trap_car_filmed
+    problem = Problem(world, actor.layers, configure(RunConfig(), "oe-eiv").observer)
+    bank, w, d = Bank(scene, track), actor.params[None], np.full(1, 1e-3)
+    strategy = get_strategy("oe-eiv")
+    fresh, _, fresh_poses = strategy.fit_warm(problem, bank, rebuilt, w, d, 40)
+    kept, _, kept_poses = strategy.fit_warm(problem, bank, rebuilt, w, d, 40, (np.array([True]), true[None, :5]))
+    assert fresh_poses.shape == kept_poses.shape == (1, *true.shape)
+
+    def error(w):
+        return float(prediction_error(rollout(world, w, actor.layers, held_scene), held[None]).mean())
+
+    assert error(kept) < 0.3 * error(fresh), (error(kept), error(fresh))
+    assert heading_error(kept_poses[0], true) < 0.5 * heading_error(fresh_poses[0], true)
+    # a model without poses of its own (mask False) is fitted from the reconstruction, as a fresh one
+    again = strategy.fit_warm(problem, bank, rebuilt, w, d, 40, (np.array([False]), true[None, :5]))
+    np.testing.assert_array_equal(again[0], fresh)
+
+
+@pytest.mark.slow
+def test_the_islands_carry_their_poses_to_the_next_phase_and_a_restart_has_none(trap_car_filmed):
+    world, actor, scene, true, track, _, _, _ = trap_car_filmed
+    cfg = configure(RunConfig(observer=ObserverConfig(trajectories=6, lm_iterations=2, islands=2, n_models=2, oe_starts=2)), "oe-eiv").observer
+    problem = Problem(world, actor.layers, cfg)
+    strategy = get_strategy("oe-eiv")
+    rng = np.random.default_rng(0)
+    islands = [strategy.init_island(problem, rng) for _ in range(2)]
+    small = Bank(scene.subset([0, 1, 2]), track[:3])
+    islands = strategy.estimate(problem, islands, small, 2, rng)
+    assert all(s.warm_poses.shape == (s.warm.shape[0], 3, *true.shape[1:]) for s in islands)
+    grown = Bank(scene.subset([0, 1, 2, 3]), track[:4])
+    mask, before = carried_poses(islands, grown)
+    assert mask.all() and before.shape == (2 * islands[0].warm.shape[0], 3, *true.shape[1:])
+    restarted = [islands[0], strategy.init_island(problem, rng)]
+    mask, _ = carried_poses(restarted, grown)
+    assert mask.tolist() == [True] * islands[0].warm.shape[0] + [False] * restarted[1].warm.shape[0]
+    # poses of another bank (other starts) are not carried
+    other = Bank(scene.subset([3, 4, 5, 0]), track[[3, 4, 5, 0]])
+    assert carried_poses(islands, other) is None
+    after = strategy.estimate(problem, restarted, grown, 2, rng)
+    assert all(s.warm_poses.shape[1] == 4 for s in after)
+    # and they survive a checkpoint
+    back = strategy.from_arrays(strategy.to_arrays(after[0]))
+    np.testing.assert_array_equal(back.warm_poses, after[0].warm_poses)
+
+
+@pytest.mark.slow
+def test_a_run_resumed_after_a_carried_phase_ends_where_it_would_have(learned_actor, tmp_path):
+    """The contract test's resume, over enough cycles that the joint fit has carried poses when
+    the run is killed: they are in the checkpoint, and the resumed run is bit for bit the same."""
+    from robotom.checkpoint import Checkpoint
+    from robotom.eea import Hook, Observer
+
+    class Killed(Exception):
+        pass
+
+    class KillAfter(Hook):
+        def after_cycle(self, observer, state):
+            if state.cycle == 4:
+                raise Killed
+
+    world = make_world("car")
+    actor = learned_actor("car", 0)[0]
+    cfg = configure(RunConfig(observer=ObserverConfig(trajectories=5, lm_iterations=3, islands=2, n_models=2,
+                                                      oe_starts=2)), "oe-eiv").observer
+    rng = np.random.default_rng(1)
+
+    def observe(s):
+        return observe_track(observe_actor(world, actor, s), ObservationConfig(position_noise=0.5, positions_only=True),
+                             world.dt, rng)
+
+    a = Observer(world, cfg).run(observe, np.random.default_rng(9))
+    rng = np.random.default_rng(1)
+    ckpt = tmp_path / "eea.ckpt.npz"
+    with pytest.raises(Killed):
+        Observer(world, cfg).run(observe, np.random.default_rng(9), [Checkpoint(ckpt), KillAfter()])
+    resumed = Observer(world, cfg).run(observe, np.random.default_rng(777), [Checkpoint(ckpt)])
+    np.testing.assert_array_equal(resumed.models, a.models)
+    np.testing.assert_array_equal(resumed.trajectories, a.trajectories)

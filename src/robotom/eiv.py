@@ -227,16 +227,17 @@ def eiv_fit(
 
     ``track`` ``(K, T + 1, 3)`` is what the observer saw (unreported frames NaN; headings not
     used), ``poses`` ``(K, T + 1, 3)`` the poses every model starts from (a reconstruction,
-    :mod:`robotom.smoothing`; step 0 is the known start and stays), ``stages`` the dynamics' noise
+    :mod:`robotom.smoothing`), or ``(P, K, T + 1, 3)``, each model's own (step 0 is the known start
+    and stays), ``stages`` the dynamics' noise
     stage by stage in units of the track's (which need not be known: scaling both leaves the
     minimum where it is). Returns the weights ``(P, N)``, each model's poses
     ``(P, K, T + 1, 3)`` and its objective at the last stage ``(P,)``. No randomness.
     """
     params = np.array(np.atleast_2d(params), dtype=np.float64)
     track = np.asarray(track, dtype=np.float64)
-    if track.ndim != 3 or track.shape[2] != 3 or np.shape(poses) != track.shape:
-        raise RobotomError("eiv_fit needs a (K, T + 1, 3) track and poses of the same shape")
     n_p, n_w = params.shape
+    if track.ndim != 3 or track.shape[2] != 3 or np.shape(poses) not in (track.shape, (n_p, *track.shape)):
+        raise RobotomError("eiv_fit needs a (K, T + 1, 3) track and poses of its shape, or one such per model")
     seen = seen_frames(track)
     z = np.where(seen[..., None], track[:, :, :2], 0.0)
     p = np.broadcast_to(np.asarray(poses, dtype=np.float64), (n_p, *track.shape)).copy()

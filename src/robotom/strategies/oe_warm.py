@@ -34,7 +34,9 @@ would see").
 the bank holds :data:`EIV_FROM` trajectories, are fitted by errors in
 variables (:mod:`robotom.eiv`): weights and every pose together, from the
 reconstruction, so that the reconstruction's errors in the model's inputs
-are fitted away instead of biasing it.
+are fitted away instead of biasing it. Each warm model keeps the poses its
+joint fit ended with (:attr:`OEWarmIsland.warm_poses`) and starts the next
+phase's fit from them (:func:`carried_poses`, :data:`CARRIED_STAGES`).
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ from .. import eiv
 from ..errors import RobotomError
 from ..lm import lm_iterate
 from ..smoothing import HALF_WINDOW, STEP_HALF_WINDOW, smooth_track, step_headings
+from ..worlds.base import Scene
 from .base import Bank, Problem
 from .lm import LMIsland, onestep_jacobian_fn, onestep_residual_fn, random_starts
 from .oe import OEIsland, OEStrategy, racers
@@ -62,6 +65,49 @@ class OEWarmIsland(OEIsland):
 
     warm: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  #: (WARM, N_w)
     warm_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))  #: (WARM,)
+    #: (WARM, K, T + 1, 3): the poses of the bank's first K trajectories where each warm model's
+    #: last joint fit left them (``oe-eiv``; empty for the others, and before the first joint fit)
+    warm_poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0, 3)))
+    #: (K, 7): the scenes of those K trajectories (:func:`scene_key`), so that poses are carried only
+    #: to a bank that begins with them
+    warm_scene: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
+
+
+#: for every warm model of a phase, whether it has poses from its last joint fit ``(W,)``, and
+#: those poses ``(W, K, T + 1, 3)`` for the bank's first K trajectories (:func:`carried_poses`)
+Carried = tuple[np.ndarray, np.ndarray]
+
+
+def scene_key(scene: Scene) -> np.ndarray:
+    """Each trajectory's light, trap and start side by side ``(K, 7)``."""
+    return np.concatenate([scene.lights, scene.traps, scene.starts], axis=1)
+
+
+def carried_poses(islands: Sequence[LMIsland], bank: Bank) -> Carried | None:
+    """The poses the islands' warm models (concatenated in island order) ended their last joint fit
+    with, where they are the poses of the bank's first trajectories (a bank only grows); ``None``
+    where no island has any. An island restarted since, or one whose poses are of another bank,
+    has none."""
+    n_k, n_t = bank.traj.shape[:2]
+    key = scene_key(bank.scene)
+    empty = OEWarmIsland(np.zeros(0), 0.0)
+    have = [(getattr(s, "warm_poses", empty.warm_poses), getattr(s, "warm_scene", empty.warm_scene)) for s in islands]
+    sizes = [s.warm.shape[0] for s in islands]  # type: ignore[attr-defined]
+
+    def fits(p: np.ndarray, scenes: np.ndarray, n: int) -> bool:
+        k = p.shape[1] if p.ndim == 4 else 0
+        return (p.ndim == 4 and p.shape[0] == n and 0 < k <= n_k and p.shape[2] == n_t
+                and scenes.shape == (k, key.shape[1]) and bool(np.array_equal(scenes, key[:k])))
+
+    usable = [fits(p, sc, n) for (p, sc), n in zip(have, sizes)]
+    have = [p for p, _ in have]
+    if not any(usable):
+        return None
+    k_old = max(p.shape[1] for p, ok in zip(have, usable) if ok)
+    mask = np.concatenate([np.full(n, ok and p.shape[1] == k_old) for p, n, ok in zip(have, sizes, usable)])
+    poses = np.concatenate([p if ok and p.shape[1] == k_old else np.zeros((n, k_old, n_t, 3))
+                            for p, n, ok in zip(have, sizes, usable)])
+    return mask, poses
 
 
 def smoothable(track: np.ndarray, half: int = HALF_WINDOW) -> np.ndarray | None:
@@ -103,11 +149,17 @@ class OEWarmStrategy(OEStrategy):
         sizes = [s.warm.shape[0] for s in islands]  # (every island of this strategy is an OEWarmIsland)
         params, damping = np.concatenate([s.warm for s in islands]), np.concatenate([s.warm_damping for s in islands])
         smoothed = self.warm_track(bank) if budget > 0 and params.shape[0] else None
-        if smoothed is not None:
-            params, damping = self.fit_warm(problem, bank, smoothed, params, damping, budget)
         cuts = np.cumsum([0, *sizes])
+        fitted = None
+        if smoothed is not None:
+            params, damping, fitted = self.fit_warm(problem, bank, smoothed, params, damping, budget,
+                                                    carried_poses(islands, bank))
         warm = [params[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
         warm_d = [damping[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
+        # an island whose warm models were not fitted this phase keeps the poses it had
+        warm_p = ([fitted[a:b] for a, b in zip(cuts[:-1], cuts[1:])] if fitted is not None
+                  else [s.warm_poses for s in islands])
+        warm_s = [scene_key(bank.scene) if fitted is not None else s.warm_scene for s in islands]
         init = float(problem.config.lm.init_damping)
         raced = []
         for s, w in zip(islands, warm):
@@ -116,30 +168,37 @@ class OEWarmStrategy(OEStrategy):
                                   pool_damping=np.concatenate([pool_d, np.full(w.shape[0], init)])))
         out = super().estimate(problem, raced, bank, budget, rng, trace)
         return [OEWarmIsland(o.weights, o.damping, o.fitness, o.phases, pool=o.pool, pool_damping=o.pool_damping,
-                             warm=w, warm_damping=d) for o, w, d in zip(out, warm, warm_d)]
+                             warm=w, warm_damping=d, warm_poses=wp, warm_scene=ws)
+                for o, w, d, wp, ws in zip(out, warm, warm_d, warm_p, warm_s)]
 
     def warm_track(self, bank: Bank) -> np.ndarray | None:
         """The poses the warm models fit one step at a time (:func:`smoothable`)."""
         return smoothable(bank.traj)
 
     def fit_warm(self, problem: Problem, bank: Bank, poses: np.ndarray, params: np.ndarray, damping: np.ndarray,
-                 budget: int) -> tuple[np.ndarray, np.ndarray]:
+                 budget: int, carried: Carried | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """The warm models ``params`` ``(W, N)`` after one phase's fit to the reconstructed ``poses``:
-        ``budget`` one-step Levenberg-Marquardt iterations; their weights and dampings."""
+        ``budget`` one-step Levenberg-Marquardt iterations; their weights, dampings, and the poses
+        each fit ended with ``(W, K, T + 1, 3)`` where it fits poses too (here ``None``: the poses
+        are the reconstruction's). ``carried`` is :func:`carried_poses` (unused here)."""
         params, damping, _ = lm_iterate(params, damping, onestep_residual_fn(problem, bank, poses), budget,
                                         problem.config.lm, jacobian_fn=onestep_jacobian_fn(problem, bank, poses))
-        return params, damping
+        return params, damping, None
 
     def to_arrays(self, island: OEWarmIsland) -> dict[str, np.ndarray]:
-        return {**super().to_arrays(island), "warm": island.warm, "warm_damping": island.warm_damping}
+        return {**super().to_arrays(island), "warm": island.warm, "warm_damping": island.warm_damping,
+                "warm_poses": island.warm_poses, "warm_scene": island.warm_scene}
 
     def from_arrays(self, arrays: dict[str, np.ndarray]) -> OEWarmIsland:
         base = super().from_arrays(arrays)
         warm = np.asarray(arrays.get("warm", np.zeros((0, 0))), dtype=np.float64)
+        poses = np.asarray(arrays.get("warm_poses", np.zeros((0, 0, 0, 3))), dtype=np.float64)
         return OEWarmIsland(base.weights, base.damping, base.fitness, base.phases, pool=base.pool,
                             pool_damping=base.pool_damping,
                             warm=warm.reshape(-1, base.weights.size),
-                            warm_damping=np.asarray(arrays.get("warm_damping", np.zeros(0)), dtype=np.float64))
+                            warm_damping=np.asarray(arrays.get("warm_damping", np.zeros(0)), dtype=np.float64),
+                            warm_poses=poses if poses.ndim == 4 else np.zeros((0, 0, 0, 3)),
+                            warm_scene=np.asarray(arrays.get("warm_scene", np.zeros((0, 7))), dtype=np.float64).reshape(-1, 7))
 
 
 class OEStepsStrategy(OEWarmStrategy):
@@ -153,6 +212,9 @@ class OEStepsStrategy(OEWarmStrategy):
 
 #: ``oe-eiv`` fits its warm models by errors in variables once the bank has this many trajectories
 EIV_FROM = 3
+#: the stages (:data:`robotom.eiv.STAGES`) of a warm model that starts from the poses its last joint
+#: fit ended with
+CARRIED_STAGES = eiv.STAGES[-2:]
 
 
 class OEEIVStrategy(OEStepsStrategy):
@@ -161,17 +223,35 @@ class OEEIVStrategy(OEStepsStrategy):
 
     def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
         # the joint fit's iterations (each a one-step Jacobian and four one-step evaluations per
-        # warm model) on top of oe-steps' race
-        stages = len(eiv.STAGES) * eiv.STAGE_ITERATIONS / max(1, config.lm_iterations)
+        # warm model; after the first joint fit, only the carried stages) on top of oe-steps' race
+        stages = len(CARRIED_STAGES) * eiv.STAGE_ITERATIONS / max(1, config.lm_iterations)
         return super().evaluations_per_unit(config, n_weights) + WARM * 5 * stages
 
     def fit_warm(self, problem: Problem, bank: Bank, poses: np.ndarray, params: np.ndarray, damping: np.ndarray,
-                 budget: int) -> tuple[np.ndarray, np.ndarray]:
+                 budget: int, carried: Carried | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Once the bank has :data:`EIV_FROM` trajectories, the warm models' weights and every pose
-        fitted together (:func:`robotom.eiv.eiv_fit`, from the reconstruction ``poses``, its stages
-        in place of ``budget``); before that, and for a model with state (a lag or a delay: its step
-        depends on more than the pose), ``oe-steps``' one-step fit."""
+        fitted together (:func:`robotom.eiv.eiv_fit`, its stages in place of ``budget``); before
+        that, and for a model with state (a lag or a delay: its step depends on more than the
+        pose), ``oe-steps``' one-step fit.
+
+        A warm model fitted so before (``carried``, :func:`carried_poses`) starts from the poses
+        its last fit ended with, the new trajectories' from the reconstruction ``poses``, and
+        takes only the last stages (:data:`CARRIED_STAGES`): its poses and weights already agree
+        with each other, and starting it again from the reconstruction at a large ``q`` would pull
+        its weights back to a one-step fit of the reconstruction's errors (from the actor's own
+        weights that fit ends centimetres from the actor on the trap car, README "Errors in
+        variables"). A fresh model (the first joint fit, or an island restarted) takes every
+        stage from the reconstruction."""
         if len(bank) < EIV_FROM or problem.config.model != "network":
             return super().fit_warm(problem, bank, poses, params, damping, budget)
-        fitted, _, _ = eiv.eiv_fit(problem.world, problem.layers, bank.scene, params, bank.traj, poses)
-        return fitted, damping
+        start = np.broadcast_to(poses, (params.shape[0], *poses.shape)).copy()
+        old = np.zeros(params.shape[0], dtype=bool)
+        if carried is not None:
+            old, before = carried
+            start[old, : before.shape[1]] = before[old]
+        fitted = params.copy()
+        for group, stages in ((~old, eiv.STAGES), (old, CARRIED_STAGES)):
+            if group.any():
+                fitted[group], start[group], _ = eiv.eiv_fit(problem.world, problem.layers, bank.scene, params[group],
+                                                             bank.traj, start[group], stages)
+        return fitted, damping, start
