@@ -38,12 +38,10 @@ def test_block_elimination_agrees_with_a_dense_solve():
     np.testing.assert_allclose(back, rhs, atol=1e-10)
 
 
-@pytest.fixture(scope="module")
-def filmed(learned_actor):
-    """A learned car filmed from above (positions only, 0.5 cm of noise) on six lights, its
-    exact poses, a reconstruction from the track, and ten held-out lights."""
-    world = make_world("car")
-    actor = learned_actor("car", 1)[0]
+def film(world, actor):
+    """``actor`` filmed from above (positions only, 0.5 cm of noise) on six lights: the world, the
+    actor, the scene, its exact poses, the track, a reconstruction from it, and ten held-out
+    lights with the actor's paths there."""
     rng = np.random.default_rng(5)
     scene = decode(world, random_placements(world, 6, rng))
     held_scene = decode(world, random_placements(world, 10, rng))
@@ -51,6 +49,12 @@ def filmed(learned_actor):
     track = observe_track(true, ObservationConfig(position_noise=0.5, positions_only=True), world.dt, rng)
     rebuilt = step_headings(smooth_track(track, STEP_HALF_WINDOW), scene.starts[:, 2])
     return world, actor, scene, true, track, rebuilt, held_scene, observe_actor(world, actor, held_scene)
+
+
+@pytest.fixture(scope="module")
+def filmed(learned_actor):
+    """A learned car, filmed (:func:`film`)."""
+    return film(make_world("car"), learned_actor("car", 1)[0])
 
 
 def heading_error(poses, true):
@@ -170,17 +174,10 @@ def test_a_step_is_the_dense_levenberg_marquardt_step(filmed):
 
 @pytest.fixture(scope="module")
 def trap_car_filmed():
-    """The trap car of seed 3 (weights up to 92: it turns up to a radian a step and reverses) filmed
-    at 0.5 cm on six lights, its exact poses, the reconstruction, and ten held-out lights."""
+    """The trap car of seed 3 (weights up to 92: it turns up to a radian a step and reverses),
+    filmed (:func:`film`)."""
     world = make_world("car-trap")
-    actor = pipeline.actor_phase(world, RunConfig(), pipeline.generators(3)["actor"])[0]
-    rng = np.random.default_rng(5)
-    scene = decode(world, random_placements(world, 6, rng))
-    held_scene = decode(world, random_placements(world, 10, rng))
-    true = observe_actor(world, actor, scene)
-    track = observe_track(true, ObservationConfig(position_noise=0.5, positions_only=True), world.dt, rng)
-    rebuilt = step_headings(smooth_track(track, STEP_HALF_WINDOW), scene.starts[:, 2])
-    return world, actor, scene, true, track, rebuilt, held_scene, observe_actor(world, actor, held_scene)
+    return film(world, pipeline.actor_phase(world, RunConfig(), pipeline.generators(3)["actor"])[0])
 
 
 def test_a_warm_model_keeps_the_poses_its_last_fit_found(trap_car_filmed):
