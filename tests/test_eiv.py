@@ -203,7 +203,6 @@ def test_a_warm_model_keeps_the_poses_its_last_fit_found(trap_car_filmed):
     np.testing.assert_array_equal(again[0], fresh)
 
 
-@pytest.mark.slow
 def test_the_islands_carry_their_poses_to_the_next_phase_and_a_restart_has_none(trap_car_filmed):
     world, actor, scene, true, track, _, _, _ = trap_car_filmed
     cfg = configure(RunConfig(observer=ObserverConfig(trajectories=6, lm_iterations=2, islands=2, n_models=2, oe_starts=2)), "oe-eiv").observer

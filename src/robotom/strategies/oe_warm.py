@@ -83,30 +83,25 @@ def scene_key(scene: Scene) -> np.ndarray:
     return np.concatenate([scene.lights, scene.traps, scene.starts], axis=1)
 
 
-def carried_poses(islands: Sequence[LMIsland], bank: Bank) -> Carried | None:
+def carried_poses(islands: Sequence[OEWarmIsland], bank: Bank) -> Carried | None:
     """The poses the islands' warm models (concatenated in island order) ended their last joint fit
     with, where they are the poses of the bank's first trajectories (a bank only grows); ``None``
     where no island has any. An island restarted since, or one whose poses are of another bank,
     has none."""
-    n_k, n_t = bank.traj.shape[:2]
-    key = scene_key(bank.scene)
-    empty = OEWarmIsland(np.zeros(0), 0.0)
-    have = [(getattr(s, "warm_poses", empty.warm_poses), getattr(s, "warm_scene", empty.warm_scene)) for s in islands]
-    sizes = [s.warm.shape[0] for s in islands]  # type: ignore[attr-defined]
+    key, n_t = scene_key(bank.scene), bank.traj.shape[1]
 
-    def fits(p: np.ndarray, scenes: np.ndarray, n: int) -> bool:
-        k = p.shape[1] if p.ndim == 4 else 0
-        return (p.ndim == 4 and p.shape[0] == n and 0 < k <= n_k and p.shape[2] == n_t
-                and scenes.shape == (k, key.shape[1]) and bool(np.array_equal(scenes, key[:k])))
+    def usable(s: OEWarmIsland) -> bool:
+        k = s.warm_scene.shape[0]
+        return (0 < k <= key.shape[0] and s.warm_poses.shape == (s.warm.shape[0], k, n_t, 3)
+                and bool(np.array_equal(s.warm_scene, key[:k])))
 
-    usable = [fits(p, sc, n) for (p, sc), n in zip(have, sizes)]
-    have = [p for p, _ in have]
-    if not any(usable):
+    ok = [usable(s) for s in islands]
+    if not any(ok):
         return None
-    k_old = max(p.shape[1] for p, ok in zip(have, usable) if ok)
-    mask = np.concatenate([np.full(n, ok and p.shape[1] == k_old) for p, n, ok in zip(have, sizes, usable)])
-    poses = np.concatenate([p if ok and p.shape[1] == k_old else np.zeros((n, k_old, n_t, 3))
-                            for p, n, ok in zip(have, sizes, usable)])
+    k = max(s.warm_scene.shape[0] for s, u in zip(islands, ok) if u)
+    ok = [u and s.warm_scene.shape[0] == k for s, u in zip(islands, ok)]
+    mask = np.concatenate([np.full(s.warm.shape[0], u) for s, u in zip(islands, ok)])
+    poses = np.concatenate([s.warm_poses if u else np.zeros((s.warm.shape[0], k, n_t, 3)) for s, u in zip(islands, ok)])
     return mask, poses
 
 
@@ -153,7 +148,7 @@ class OEWarmStrategy(OEStrategy):
         fitted = None
         if smoothed is not None:
             params, damping, fitted = self.fit_warm(problem, bank, smoothed, params, damping, budget,
-                                                    carried_poses(islands, bank))
+                                                    carried_poses(islands, bank))  # type: ignore[arg-type]
         warm = [params[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
         warm_d = [damping[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
         # an island whose warm models were not fitted this phase keeps the poses it had
