@@ -154,7 +154,8 @@ class OEWarmStrategy(OEStrategy):
         # an island whose warm models were not fitted this phase keeps the poses it had
         warm_p = ([fitted[a:b] for a, b in zip(cuts[:-1], cuts[1:])] if fitted is not None
                   else [s.warm_poses for s in islands])
-        warm_s = [scene_key(bank.scene) if fitted is not None else s.warm_scene for s in islands]
+        key = scene_key(bank.scene) if fitted is not None else None
+        warm_s = [s.warm_scene if key is None else key for s in islands]
         init = float(problem.config.lm.init_damping)
         raced = []
         for s, w in zip(islands, warm):
