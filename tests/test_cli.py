@@ -366,3 +366,44 @@ def test_the_models_hidden_layers_are_an_option(tmp_path):
     assert model.layers == (2, 8, 2)
     held = report["heldout"]
     assert held["tom_single"]["mean"] < held["straight_line"]["mean"]
+
+
+def test_the_noisy_default_is_the_worlds_own_for_networks_and_oe_warm_for_state(tmp_path):
+    """Without --strategy a camera's track gets oe-eiv in the cars and oe-warm in the e-puck (README
+    "Errors in variables"); a model with state (which errors in variables cannot fit) and a user's
+    world without a choice of its own get oe-warm; exact poses keep lm."""
+    import dataclasses
+
+    from robotom.worlds import WORLDS, register_world
+    from robotom.worlds.car import CarWorld
+
+    def strategy(env, *extra):
+        out = tmp_path / f"{env}-{len(list(tmp_path.iterdir()))}"
+        r = invoke("observe", "--env", env, "--actor", "helper_actors:seeker", "--trajectories", 1, "--iterations", 1,
+                   "--scale", "smoke", *extra, "--out", out)
+        assert r.exit_code == 0, r.output
+        return json.loads((out / "report.json").read_text())["config"]["observer"]["strategy"]
+
+    noisy = ("--positions-only", "--position-noise", 0.5)
+    assert strategy("car", *noisy) == "oe-eiv" and strategy("car-trap", "--frame-interval", 0.2) == "oe-eiv"
+    assert strategy("car") == "lm"
+    assert strategy("car", *noisy, "--model", "lag") == "oe-warm"
+    assert strategy("epuck", *noisy) == "oe-warm"
+
+    @dataclasses.dataclass(frozen=True)
+    class Slow(CarWorld):
+        max_speed: float = 20.0
+
+    @dataclasses.dataclass(frozen=True)
+    class Mine(CarWorld):
+        noisy_strategy = "oe"
+
+    register_world("slow-car", Slow)
+    register_world("my-car", Mine)
+    try:
+        assert strategy("slow-car", *noisy) == "oe-eiv"  # inherited with the body
+        assert strategy("my-car", *noisy) == "oe"
+        assert "oe-eiv for car and car-trap and slow-car" in " ".join(invoke("run", "--help").output.split())
+    finally:
+        WORLDS.pop("slow-car")
+        WORLDS.pop("my-car")

@@ -133,3 +133,33 @@ def test_fit_recovers_an_actor_from_noisy_positions_only_tracks(tmp_path, learne
     truth = observe_actor(world, actor, held)
     err = prediction_error(rollout(world, model.params[None], model.layers, held)[0], truth)
     assert np.median(err) < 0.5
+
+
+@pytest.mark.slow
+def test_fit_recovers_a_car_from_a_sparse_noisy_track_of_uneven_lengths(tmp_path, learned_actor):
+    """A learned trap car, positions only with 0.5 cm noise, reported every other step and cut to
+    uneven lengths, fitted with the car's own default (errors in variables, ``oe-eiv``): the model
+    predicts the actor's approach to lights it never saw to a fraction of the straight line's."""
+    from robotom.prediction import approach_error, mean_step_length, straight_line
+
+    world = make_world("car-trap")
+    actor, _ = learned_actor("car-trap")
+    rng = np.random.default_rng(5)
+    scene = decode(world, random_placements(world, 10, rng))
+    track = observe_track(observe_actor(world, actor, scene),
+                          ObservationConfig(position_noise=0.5, positions_only=True, frame_interval=0.2), world.dt, rng)
+    for k, end in enumerate(rng.integers(world.steps // 2, world.steps + 1, size=len(scene))):
+        track[k, end + 1:] = np.nan  # the tracker lost it here
+    write_tracks(tmp_path / "filmed.csv", scene, track, world.dt)
+    r = CliRunner().invoke(main, ["fit", "--env", "car-trap", "--tracks", str(tmp_path / "filmed.csv"),
+                                  "--out", str(tmp_path / "fit")], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "fit" / "report.json").read_text())
+    assert report["config"]["observer"]["strategy"] == "oe-eiv"
+    model = Controller.load(tmp_path / "fit" / "models" / "best.json", world)
+    held = decode(world, random_placements(world, 20, np.random.default_rng(99)))
+    truth = observe_actor(world, actor, held)
+    guess = rollout(world, model.params[None], model.layers, held)[0]
+    err = approach_error(guess, truth, held.lights)
+    line = approach_error(straight_line(held, world.steps, mean_step_length(truth)), truth, held.lights)
+    assert np.median(err) < 0.1 * np.median(line)

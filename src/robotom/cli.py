@@ -238,12 +238,12 @@ def _configure(scale: str, env: str, strategy: str | None = None, observation: d
     from .config import configure, embodied, observing, scale_config, strategy_for
     from .embodiment import actor_world
 
+    world = _world(env)
     config = observing(scale_config(scale, env), **(observation or {}))
     config = embodied(config, **(embodiment or {}))
-    config = configure(config, strategy_for(strategy, config.observation), **observer)
+    config = configure(config, strategy_for(strategy, config.observation, world, observer.get("model")), **observer)
     if light_angles is not None:
         config = dataclasses.replace(config, exploit=dataclasses.replace(config.exploit, n_candidates=light_angles))
-    world = _world(env)
     config.observation.stride(world.dt, world.steps)
     actor_world(world, config.embodiment)
     return config
@@ -409,7 +409,7 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @main.command()
 @ENV
 @click.option("--seeds", type=click.IntRange(min=1, max=10000), default=20, show_default=True, help="Observer runs (seeds 0..N-1).")
-@click.option("--strategy", default=None, callback=choices_of(strategy_names), help="Comma-separated strategies to compare. [default: the default strategy]")
+@click.option("--strategy", default=None, callback=choices_of(strategy_names), help="Comma-separated strategies to compare. [default: that of run, for each --model class]")
 @click.option("--metric", default=None, callback=choices_of(metric_names), help="Comma-separated trajectory distances to compare.")
 @click.option("--exploration", default=None, callback=choices_of(exploration_names), help="Comma-separated: eea, random.")
 @click.option("--actor", "actor_spec", default=None, metavar="SPEC", help="A fixed actor (file or MODULE:NAME). [default: each seed's learned actor, as `run` makes it]")
@@ -438,6 +438,8 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     config = _configure(scale, env, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, refits=refits)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration], model or [obs.model])
+    if not strategy and not config.observation.exact:  # each class its own default (oe-eiv fits only networks)
+        variant_list = st.default_strategies(variant_list, world)
     with Output(out, "study") if out is not None else contextlib.nullcontext() as place:  # checked and locked before any work
         actor = load_actor(actor_spec, world, timeout=actor_timeout) if actor_spec else None
         _compile_ahead(dict.fromkeys(v.strategy for v in variant_list))
@@ -497,11 +499,11 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
 
     world = _world(env)
     recorded = read_tracks(tracks_file, world)  # checked before any work
-    from .config import NOISY_DEFAULT_STRATEGY
+    from .config import noisy_default
 
-    # recorded tracks are never exact poses: the output-error fit unless another strategy is named
+    # recorded tracks are never exact poses: the world's noisy default unless another strategy is named
     observation = {"positions_only": None if recorded.headings else True}
-    config = _configure(scale, env, strategy or NOISY_DEFAULT_STRATEGY, observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits)
+    config = _configure(scale, env, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits)
     with Output(out) as place:  # checked and locked before any work
         _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(

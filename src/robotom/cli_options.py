@@ -120,12 +120,16 @@ class StrategyOption(click.Option):
     """``--strategy``: its help lists every registered strategy with its description."""
 
     def get_help_record(self, ctx: click.Context) -> tuple[str, str] | None:
-        from .config import NOISY_DEFAULT_STRATEGY
+        from .config import NOISY_DEFAULT_STRATEGY, noisy_default
         from .strategies import DEFAULT_STRATEGY, STRATEGIES
+        from .worlds import WORLDS, make_world
 
         parts = "; ".join(f"'{n}' {s.description}" for n, s in STRATEGIES.items())
-        self.help = (f"{self.help_prefix}: {parts}. [default: {DEFAULT_STRATEGY} on exact poses, "
-                     f"{NOISY_DEFAULT_STRATEGY} with any --position-noise, --heading-noise, --positions-only or --frame-interval]")
+        own = {name: noisy_default(make_world(name)) for name in WORLDS}
+        worlds = "; ".join(f"{s} for {' and '.join(n for n in own if own[n] == s)}" for s in dict.fromkeys(own.values()))
+        self.help = (f"{self.help_prefix}: {parts}. [default: {DEFAULT_STRATEGY} on exact poses; "
+                     f"with any --position-noise, --heading-noise, --positions-only or --frame-interval, {worlds} "
+                     f"({NOISY_DEFAULT_STRATEGY} for models with state and --model auto)]")
         return super().get_help_record(ctx)
 
     help_prefix = "Observer search"

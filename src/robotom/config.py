@@ -123,15 +123,28 @@ def embodied(
     return dataclasses.replace(config, embodiment=e)
 
 
-#: the strategy used when none is named and the observer does not see exact poses
+#: the strategy used when none is named, the observer does not see exact poses, and the world
+#: names none of its own for the model class (:func:`noisy_default`)
 NOISY_DEFAULT_STRATEGY = "oe-warm"
 
 
-def strategy_for(strategy: str | None, observation: ObservationConfig) -> str | None:
-    """The strategy named, or, when none is, ``oe-warm`` for an observation that is not exact
-    (``lm``'s one-step fit is exact on exact poses and biased on noisy ones); None: the default."""
+def noisy_default(world: Any = None, model: str | None = None) -> str:
+    """The default strategy for an observation that is not exact: the world's own
+    ``noisy_strategy`` for plain networks (``oe-eiv`` for the cars, ``oe-warm`` for the e-puck),
+    and ``oe-warm`` for models with state and ``--model auto`` (errors in variables fits only
+    memoryless models), or when no world is given."""
+    if world is not None and model in (None, "network"):
+        return str(getattr(world, "noisy_strategy", NOISY_DEFAULT_STRATEGY))
+    return NOISY_DEFAULT_STRATEGY
+
+
+def strategy_for(strategy: str | None, observation: ObservationConfig, world: Any = None,
+                 model: str | None = None) -> str | None:
+    """The strategy named, or, when none is and the observation is not exact,
+    :func:`noisy_default` for ``world`` and ``model`` (``lm``'s one-step fit is exact on exact
+    poses and biased on noisy ones); None: the default."""
     if strategy is None and not observation.exact:
-        return NOISY_DEFAULT_STRATEGY
+        return noisy_default(world, model)
     return strategy
 
 

@@ -51,6 +51,7 @@ from .io import atomic_write_json, atomic_write_text, to_json
 from .embodiment import EmbodimentConfig
 from .observation import ObservationConfig
 from .progress import Progress
+from .worlds import make_world
 from .tables import (  # noqa: F401  (re-exported: the tables are part of what reproduce makes)
     PAPER_TABLE3,
     active_vs_passive,
@@ -88,7 +89,8 @@ class Task:
 
 
 def _config(task: Task):
-    config = configure(scale_config(task.scale, task.env), strategy_for(task.strategy, task.observation), metric=task.metric)
+    config = configure(scale_config(task.scale, task.env), strategy_for(task.strategy, task.observation, make_world(task.env)),
+                       metric=task.metric)
     return dataclasses.replace(config, observation=task.observation, embodiment=task.embodiment)
 
 
@@ -134,7 +136,6 @@ def run_task(task: Task) -> dict[str, Any]:
     import tempfile
 
     from . import pipeline
-    from .worlds import make_world
 
     report_path = task.run_dir / "report.json"
     if report_path.exists():

@@ -38,7 +38,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .actors import Actor
-from .config import RunConfig, configure as configure_run
+from .config import RunConfig, configure as configure_run, noisy_default
 from .pipeline import actor_phase, exploit_phase, generators, observe
 from .progress import Progress
 from .worlds.base import World
@@ -71,6 +71,12 @@ def variants(
     strategies: Sequence[str], metrics: Sequence[str], explorations: Sequence[str], models: Sequence[str] = ("network",)
 ) -> list[Variant]:
     return [Variant(s, m, e, c) for c, s, m, e in itertools.product(models, strategies, metrics, explorations)]
+
+
+def default_strategies(variant_list: Sequence[Variant], world: Any) -> list[Variant]:
+    """``variant_list`` with each variant's strategy the default for an observation that is not
+    exact, for its world and model class (:func:`robotom.config.noisy_default`)."""
+    return [dataclasses.replace(v, strategy=noisy_default(world, v.model)) for v in variant_list]
 
 
 def configure(config: RunConfig, variant: Variant) -> RunConfig:

@@ -56,6 +56,8 @@ class CarWorld(World):
     name: ClassVar[str] = "car"
     output_names: ClassVar[tuple[str, ...]] = ("speed", "steering")
     kernel_body: ClassVar[int | None] = CAR_BODY
+    #: on a camera's track errors in variables identify both cars best (README "Errors in variables")
+    noisy_strategy: ClassVar[str] = "oe-eiv"
 
     steps: int = 60
     light_distance: float = 50.0
