@@ -404,6 +404,7 @@ def test_the_noisy_default_is_the_worlds_own_for_networks_and_oe_warm_for_state(
         assert strategy("slow-car", *noisy) == "oe-eiv"  # inherited with the body
         assert strategy("my-car", *noisy) == "oe"
         assert "oe-eiv for car and car-trap and slow-car" in " ".join(invoke("run", "--help").output.split())
+        assert json.loads(invoke("info", "--env", "my-car", "--json").output)["noisy_strategy"] == "oe"
     finally:
         WORLDS.pop("slow-car")
         WORLDS.pop("my-car")

@@ -585,11 +585,12 @@ def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy
 @ENV
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def info(env: str, as_json: bool) -> None:
-    """The world's parameters: dt, steps, light distance, sensors, body limits (and which of them --actor-body may change)."""
+    """The world's parameters: dt, steps, light distance, sensors, body limits (and which of them --actor-body may change), and the observer's default on a camera's track."""
+    from .config import noisy_default
     from .embodiment import body_fields
 
     world = _world(env)
-    d = {**world.describe(), "body_parameters": body_fields(world)}
+    d = {**world.describe(), "body_parameters": body_fields(world), "noisy_strategy": noisy_default(world)}
     if as_json:
         click.echo(json.dumps(d, indent=2, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
         return
