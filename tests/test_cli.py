@@ -398,8 +398,12 @@ def test_the_noisy_default_is_the_worlds_own_for_networks_and_oe_warm_for_state(
     class Mine(CarWorld):
         noisy_strategy = "oe"
 
+    def broken():
+        raise RuntimeError("needs a licence server")
+
     register_world("slow-car", Slow)
     register_world("my-car", Mine)
+    register_world("broken", broken)
     try:
         assert strategy("slow-car", *noisy) == "oe-eiv"  # inherited with the body
         assert strategy("my-car", *noisy) == "oe"
@@ -408,3 +412,4 @@ def test_the_noisy_default_is_the_worlds_own_for_networks_and_oe_warm_for_state(
     finally:
         WORLDS.pop("slow-car")
         WORLDS.pop("my-car")
+        WORLDS.pop("broken")

@@ -125,7 +125,12 @@ class StrategyOption(click.Option):
         from .worlds import WORLDS, make_world
 
         parts = "; ".join(f"'{n}' {s.description}" for n, s in STRATEGIES.items())
-        own = {name: noisy_default(make_world(name)) for name in WORLDS}
+        own = {}
+        for name in WORLDS:
+            try:  # a user's world that cannot be made with its defaults is left out of the help
+                own[name] = noisy_default(make_world(name))
+            except Exception:  # noqa: BLE001
+                continue
         worlds = "; ".join(f"{s} for {' and '.join(n for n in own if own[n] == s)}" for s in dict.fromkeys(own.values()))
         self.help = (f"{self.help_prefix}: {parts}. [default: {DEFAULT_STRATEGY} on exact poses; "
                      f"with any --position-noise, --heading-noise, --positions-only or --frame-interval, {worlds} "
