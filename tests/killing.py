@@ -1,9 +1,12 @@
-"""Killing a command the moment a file appears (the resume tests of reproduce)."""
+"""Killing a command the moment a file appears (the resume tests of reproduce), and an EEA run
+after a given cycle (the checkpoint tests)."""
 
 import signal
 import subprocess
 import time
 from pathlib import Path
+
+from robotom.eea import Hook
 
 
 def kill_when(cmd: list[str], path: Path, timeout: float = 120.0) -> None:
@@ -16,3 +19,18 @@ def kill_when(cmd: list[str], path: Path, timeout: float = 120.0) -> None:
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert path.exists(), f"{path.name} did not appear before the kill"
+
+
+class Killed(Exception):
+    """What :class:`KillAfter` raises: the run stops as a killed process would, its checkpoint kept."""
+
+
+class KillAfter(Hook):
+    """An EEA hook that kills the run once cycle ``cycles`` is done (and checkpointed before it)."""
+
+    def __init__(self, cycles: int) -> None:
+        self.cycles = cycles
+
+    def after_cycle(self, observer, state) -> None:
+        if state.cycle == self.cycles:
+            raise Killed

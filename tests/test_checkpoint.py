@@ -5,10 +5,12 @@ import pytest
 
 from robotom.actors import observe_actor
 from robotom.checkpoint import Checkpoint, generator_from_dict, generator_to_dict
-from robotom.eea import Hook, Observer, ProgressHook
+from robotom.eea import Observer, ProgressHook
 from robotom.errors import RobotomError
 from robotom.observer_config import ObserverConfig
 from robotom.worlds import make_world
+
+from killing import KillAfter, Killed
 
 
 def test_a_generator_round_trips_with_its_spawn_counter():
@@ -24,16 +26,6 @@ def test_a_generator_round_trips_with_its_spawn_counter():
     assert back.spawn(1)[0].random() == rng.spawn(1)[0].random()
 
 
-class Killed(Exception):
-    pass
-
-
-class KillAfter(Hook):
-    def after_cycle(self, observer, state):
-        if state.cycle == 2:
-            raise Killed
-
-
 def test_checkpointed_run_leaves_the_callers_generator_alone(tmp_path, learned_actor):
     world = make_world("car")
     actor, _ = learned_actor("car")
@@ -43,7 +35,7 @@ def test_checkpointed_run_leaves_the_callers_generator_alone(tmp_path, learned_a
     ckpt = tmp_path / "eea.npz"
     seen = []
     with pytest.raises(Killed):
-        Observer(world, cfg).run(observe, np.random.default_rng(3), [Checkpoint(ckpt), KillAfter()])
+        Observer(world, cfg).run(observe, np.random.default_rng(3), [Checkpoint(ckpt), KillAfter(2)])
     rng = np.random.default_rng(12345)
     before = rng.bit_generator.state
     resumed = Observer(world, cfg).run(observe, rng, [Checkpoint(ckpt), ProgressHook(lambda p, d, t: seen.append(d))])

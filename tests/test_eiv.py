@@ -234,15 +234,8 @@ def test_a_run_resumed_after_a_carried_phase_ends_where_it_would_have(learned_ac
     """The contract test's resume, over enough cycles that the joint fit has carried poses when
     the run is killed: they are in the checkpoint, and the resumed run is bit for bit the same."""
     from robotom.checkpoint import Checkpoint
-    from robotom.eea import Hook, Observer
-
-    class Killed(Exception):
-        pass
-
-    class KillAfter(Hook):
-        def after_cycle(self, observer, state):
-            if state.cycle == 4:
-                raise Killed
+    from killing import KillAfter, Killed
+    from robotom.eea import Observer
 
     world = make_world("car")
     actor = learned_actor("car", 0)[0]
@@ -258,7 +251,7 @@ def test_a_run_resumed_after_a_carried_phase_ends_where_it_would_have(learned_ac
     rng = np.random.default_rng(1)
     ckpt = tmp_path / "eea.ckpt.npz"
     with pytest.raises(Killed):
-        Observer(world, cfg).run(observe, np.random.default_rng(9), [Checkpoint(ckpt), KillAfter()])
+        Observer(world, cfg).run(observe, np.random.default_rng(9), [Checkpoint(ckpt), KillAfter(4)])
     resumed = Observer(world, cfg).run(observe, np.random.default_rng(777), [Checkpoint(ckpt)])
     np.testing.assert_array_equal(resumed.models, a.models)
     np.testing.assert_array_equal(resumed.trajectories, a.trajectories)

@@ -9,13 +9,15 @@ import pytest
 from robotom.actors import observe_actor
 from robotom.checkpoint import Checkpoint
 from robotom.config import configure, RunConfig
-from robotom.eea import Hook, Observer
+from robotom.eea import Observer
 from robotom.errors import RobotomError
 from robotom.observer_config import ObserverConfig
 from robotom.placement import decode, random_placements
 from robotom.rollout import bank_distance, rollout
 from robotom.strategies import STRATEGIES, Bank, Strategy, get_strategy, register_strategy, strategy_names
 from robotom.worlds import make_world
+
+from killing import KillAfter, Killed
 
 
 @dataclass(frozen=True)
@@ -84,19 +86,6 @@ def actor(learned_actor):
 def observe_fn(actor):
     world = make_world(WORLD)
     return lambda scene: observe_actor(world, actor, scene)
-
-
-class Killed(Exception):
-    pass
-
-
-class KillAfter(Hook):
-    def __init__(self, cycles):
-        self.cycles = cycles
-
-    def after_cycle(self, observer, state):
-        if state.cycle == self.cycles:
-            raise Killed
 
 
 def test_registry_lists_the_builtins_and_the_users_strategy():
