@@ -382,7 +382,9 @@ def test_the_noisy_default_is_the_worlds_own_for_networks_and_oe_warm_for_state(
         r = invoke("observe", "--env", env, "--actor", "helper_actors:seeker", "--trajectories", 1, "--iterations", 1,
                    "--scale", "smoke", *extra, "--out", out)
         assert r.exit_code == 0, r.output
-        return json.loads((out / "report.json").read_text())["config"]["observer"]["strategy"]
+        got = json.loads((out / "report.json").read_text())["config"]["observer"]
+        assert f"observer: {got['strategy']}" in r.stderr  # the summary says which observer ran
+        return got["strategy"]
 
     noisy = ("--positions-only", "--position-noise", 0.5)
     assert strategy("car", *noisy) == "oe-eiv" and strategy("car-trap", "--frame-interval", 0.2) == "oe-eiv"

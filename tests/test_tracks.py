@@ -155,7 +155,7 @@ def test_fit_recovers_a_car_from_a_sparse_noisy_track_of_uneven_lengths(tmp_path
                                   "--out", str(tmp_path / "fit")], catch_exceptions=False)
     assert r.exit_code == 0, r.output
     report = json.loads((tmp_path / "fit" / "report.json").read_text())
-    assert report["config"]["observer"]["strategy"] == "oe-eiv"
+    assert report["config"]["observer"]["strategy"] == "oe-eiv" and "observer: oe-eiv" in r.stderr
     model = Controller.load(tmp_path / "fit" / "models" / "best.json", world)
     held = decode(world, random_placements(world, 20, np.random.default_rng(99)))
     truth = observe_actor(world, actor, held)

@@ -183,8 +183,15 @@ def _scores(selection: dict[str, Any]) -> str:
     return ", ".join(f"{m} {d:.2f}" if d is not None else f"{m} -" for m, d in selection["bank_distance"].items())
 
 
+def _observer_line(report: dict[str, Any]) -> str:
+    """Which observer ran: its strategy and, for a model with state, its class."""
+    obs = report.get("config", {}).get("observer", {})
+    model = obs.get("model", "network")
+    return f"observer: {obs.get('strategy')}" + ("" if model == "network" else f", {model} models")
+
+
 def _summary(report: dict[str, Any], seconds: float) -> None:
-    lines = []
+    lines = [_observer_line(report)]
     if "errors" in report:
         e = report["errors"]
         sle = e["straight_line"]["mean"]
@@ -510,7 +517,8 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
             place, world, scale, lambda bar: pipeline.fit(world, recorded, seed, config, bar, source=Path(tracks_file).name)
         )
     f = outcome.report["fit"]
-    lines = [f"fitted {len(recorded.scene)} trajectories ({recorded.frames} frames), "
+    lines = [_observer_line(outcome.report),
+             f"fitted {len(recorded.scene)} trajectories ({recorded.frames} frames), "
              "mean distance between free-running prediction and recorded positions (cm):"]
     for k in ("straight_line", "tom_single", "tom_ensemble"):
         lines.append(f"  {k:<14} {f[k]['mean']:8.2f}")
