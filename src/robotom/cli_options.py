@@ -134,7 +134,8 @@ class StrategyOption(click.Option):
         worlds = "; ".join(f"{s} for {' and '.join(n for n in own if own[n] == s)}" for s in dict.fromkeys(own.values()))
         self.help = (f"{self.help_prefix}: {parts}. [default: {DEFAULT_STRATEGY} on exact poses; "
                      f"with any --position-noise, --heading-noise, --positions-only or --frame-interval, {worlds} "
-                     f"({NOISY_DEFAULT_STRATEGY} for models with state and --model auto)]")
+                     f"({NOISY_DEFAULT_STRATEGY} for a model class the world's strategy does not serve: "
+                     f"oe-eiv's models with state and --model auto)]")
         return super().get_help_record(ctx)
 
     help_prefix = "Observer search"

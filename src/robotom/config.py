@@ -130,11 +130,14 @@ NOISY_DEFAULT_STRATEGY = "oe-warm"
 
 def noisy_default(world: Any = None, model: str | None = None) -> str:
     """The default strategy for an observation that is not exact: the world's own
-    ``noisy_strategy`` for plain networks (``oe-eiv`` for the cars, ``oe-warm`` for the e-puck),
-    and ``oe-warm`` for models with state and ``--model auto`` (errors in variables fits only
-    memoryless models), or when no world is given."""
-    if world is not None and model in (None, "network"):
-        return str(getattr(world, "noisy_strategy", NOISY_DEFAULT_STRATEGY))
+    ``noisy_strategy`` (``oe-eiv`` for the cars, ``oe-warm`` for the e-puck) for the model
+    classes that strategy serves (:meth:`robotom.strategies.Strategy.serves`: ``oe-eiv`` fits
+    only plain networks by errors in variables), and otherwise, or when no world is given,
+    :data:`NOISY_DEFAULT_STRATEGY` (models with state, ``--model auto``)."""
+    if world is not None:
+        own = str(getattr(world, "noisy_strategy", NOISY_DEFAULT_STRATEGY))
+        if get_strategy(own).serves(model or "network"):
+            return own
     return NOISY_DEFAULT_STRATEGY
 
 

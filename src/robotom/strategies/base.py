@@ -97,11 +97,21 @@ class Strategy(ABC):
     #: compiled kernels the search calls besides the rollout and the bank distance
     #: (:data:`robotom.precompile.DISPATCHERS`), compiled on a second core on a fresh machine
     kernels: ClassVar[tuple[str, ...]] = ()
+    #: the model classes (:data:`robotom.controller.MODEL_CLASSES`) this strategy's own method fits;
+    #: it fits any other class as the strategy it builds on does. ``None``: every class, and
+    #: ``--model auto``. A world's ``noisy_strategy`` is the default only for the classes its
+    #: strategy serves (:meth:`serves`, :func:`robotom.config.noisy_default`)
+    model_classes: ClassVar[tuple[str, ...] | None] = None
 
     # -- configuration -----------------------------------------------------
     def preset(self) -> dict[str, Any]:
         """ObserverConfig fields that make up this strategy (the gated ensemble, robust ES)."""
         return {"strategy": self.name, "es": ROBUST_ES, "ensemble_tolerance": 2.0}
+
+    def serves(self, model: str) -> bool:
+        """Whether this strategy's own method fits models of class ``model`` (a name of
+        :data:`robotom.controller.MODEL_CLASSES`, or ``auto``)."""
+        return self.model_classes is None or model in self.model_classes
 
     def n_islands(self, config: "ObserverConfig") -> int:
         return config.islands

@@ -216,6 +216,9 @@ CARRIED_STAGES = eiv.STAGES[-2:]
 class OEEIVStrategy(OEStepsStrategy):
     name = "oe-eiv"
     description = "oe-steps with warm models fitted by errors in variables (weights and every pose together)"
+    #: a lagged or delayed model's step depends on more than the pose (:mod:`robotom.eiv`): such
+    #: models are fitted as ``oe-steps`` fits them
+    model_classes = ("network",)
 
     def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
         # the joint fit's iterations (each a one-step Jacobian and four one-step evaluations per
@@ -238,7 +241,7 @@ class OEEIVStrategy(OEStepsStrategy):
         weights that fit ends centimetres from the actor on the trap car, README "Errors in
         variables"). A fresh model (the first joint fit, or an island restarted) takes every
         stage from the reconstruction."""
-        if len(bank) < EIV_FROM or problem.config.model != "network":
+        if len(bank) < EIV_FROM or not self.serves(problem.config.model):
             return super().fit_warm(problem, bank, poses, params, damping, budget)
         start = np.broadcast_to(poses, (params.shape[0], *poses.shape)).copy()
         old = np.zeros(params.shape[0], dtype=bool)

@@ -141,8 +141,9 @@ class World:
     trap_sensors: ClassVar[bool] = False
     #: integer code of the body in the Numba kernel; None: reference path only
     kernel_body: ClassVar[int | None] = None
-    #: the observer strategy used by default for plain networks when the observer does not see
-    #: exact poses (a camera's track); models with state use ``oe-warm`` (robotom.config.noisy_default)
+    #: the observer strategy used by default when the observer does not see exact poses (a
+    #: camera's track), for the model classes it serves; other classes use ``oe-warm``
+    #: (robotom.config.noisy_default, robotom.strategies.Strategy.serves)
     noisy_strategy: ClassVar[str] = "oe-warm"
 
     dt: float = 0.1  #: s, time step
