@@ -132,10 +132,13 @@ class StrategyOption(click.Option):
             except Exception:  # noqa: BLE001
                 continue
         worlds = "; ".join(f"{s} for {' and '.join(n for n in own if own[n] == s)}" for s in dict.fromkeys(own.values()))
+        # which of those serve only some model classes (Strategy.model_classes), as each declares it
+        only = "; ".join(f"{s} fits only {', '.join(STRATEGIES[s].model_classes or ())}" for s in dict.fromkeys(own.values())
+                         if s in STRATEGIES and STRATEGIES[s].model_classes is not None)
         self.help = (f"{self.help_prefix}: {parts}. [default: {DEFAULT_STRATEGY} on exact poses; "
                      f"with any --position-noise, --heading-noise, --positions-only or --frame-interval, {worlds} "
-                     f"({NOISY_DEFAULT_STRATEGY} for a model class the world's strategy does not serve: "
-                     f"oe-eiv's models with state and --model auto)]")
+                     f"({NOISY_DEFAULT_STRATEGY} for a model class the world's strategy does not serve"
+                     f"{': ' + only if only else ''})]")
         return super().get_help_record(ctx)
 
     help_prefix = "Observer search"
