@@ -235,17 +235,16 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
     click.echo("\n".join(lines), err=True)
 
 
-def _configure(scale: str, env: str, strategy: str | None = None, observation: dict[str, Any] | None = None,
+def _configure(scale: str, env: str, world: Any, strategy: str | None = None, observation: dict[str, Any] | None = None,
                embodiment: dict[str, Any] | None = None, light_angles: int | None = None, **observer: Any):
-    """The scale's configuration with the strategy's preset, the observer options, the
-    observation and actor options given (the one place); the frame interval and the actor's
-    body are checked against the world before any work."""
+    """The scale's configuration for world ``env`` (built as ``world``) with the strategy's preset,
+    the observer options, the observation and actor options given (the one place); the frame
+    interval and the actor's body are checked against the world before any work."""
     import dataclasses
 
     from .config import configure, embodied, observing, scale_config, strategy_for
     from .embodiment import actor_world
 
-    world = _world(env)
     config = observing(scale_config(scale, env), **(observation or {}))
     config = embodied(config, **(embodiment or {}))
     config = configure(config, strategy_for(strategy, config.observation, world, observer.get("model")), **observer)
@@ -307,7 +306,7 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
     from .outdir import Output
 
     world = _world(env)
-    config = _configure(scale, env, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model, hidden=hidden, refits=refits)
+    config = _configure(scale, env, world, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model, hidden=hidden, refits=refits)
     with Output(out) as place:  # checked and locked before any work
         _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(place, world, scale, lambda bar: pipeline.run(world, seed, config, bar))
@@ -342,7 +341,7 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
 
     world = _world(env)
     config = _configure(
-        scale, env, strategy, observation, embodiment, trajectories=trajectories, generations=generations, metric=metric,
+        scale, env, world, strategy, observation, embodiment, trajectories=trajectories, generations=generations, metric=metric,
         exploration=exploration, lm_iterations=iterations, model=model, hidden=hidden, refits=refits,
     )
     with Output(out) as place:  # checked and locked before any work
@@ -442,7 +441,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     from .progress import TerminalProgress
 
     world = _world(env)
-    config = _configure(scale, env, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, refits=refits)
+    config = _configure(scale, env, world, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, refits=refits)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration], model or [obs.model])
     if not strategy and not config.observation.exact:  # each class its own default (oe-eiv fits only networks)
@@ -510,7 +509,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
 
     # recorded tracks are never exact poses: the world's noisy default unless another strategy is named
     observation = {"positions_only": None if recorded.headings else True}
-    config = _configure(scale, env, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits)
+    config = _configure(scale, env, world, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits)
     with Output(out) as place:  # checked and locked before any work
         _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(

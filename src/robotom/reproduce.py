@@ -88,8 +88,10 @@ class Task:
         return np.random.SeedSequence(self.root_seed, spawn_key=(zlib.crc32(self.env.encode()), self.run))
 
 
-def _config(task: Task):
-    config = configure(scale_config(task.scale, task.env), strategy_for(task.strategy, task.observation, make_world(task.env)),
+def _config(task: Task, world: Any = None):
+    """The run's configuration; ``world`` is ``task.env``'s world where the caller has built it."""
+    world = make_world(task.env) if world is None else world
+    config = configure(scale_config(task.scale, task.env), strategy_for(task.strategy, task.observation, world),
                        metric=task.metric)
     return dataclasses.replace(config, observation=task.observation, embodiment=task.embodiment)
 
@@ -141,7 +143,7 @@ def run_task(task: Task) -> dict[str, Any]:
     if report_path.exists():
         return json.loads(report_path.read_text())
     world = make_world(task.env)
-    config = _config(task)
+    config = _config(task, world)
     task.checkpoint_dir.mkdir(parents=True, exist_ok=True)
     eea_ckpt, random_ckpt = task.checkpoint_dir / "eea.ckpt.npz", task.checkpoint_dir / "random.ckpt.npz"
     outcome = pipeline.run(world, task.seed(), config, checkpoint=eea_ckpt)
@@ -175,8 +177,8 @@ def _expected_cost(task: Task) -> float:
     from .controller import layer_sizes, n_params
     from .worlds import make_world
 
-    obs = _config(task).observer
     world = make_world(task.env)
+    obs = _config(task, world).observer
     n_w = n_params(layer_sizes(world.n_inputs, obs.hidden, world.n_outputs))
     return obs.search.cost(obs, world, n_w)
 
