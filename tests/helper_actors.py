@@ -123,6 +123,19 @@ def fd_writer(sensors):
     return [0.5, 0.0]
 
 
+_WRITES = [0]
+
+
+def fd_writer_seeker(sensors):
+    """A light seeker that writes to file descriptor 1 itself on its first calls (C code, a logger)."""
+    import os
+
+    if _WRITES[0] < 3:
+        _WRITES[0] += 1
+        os.write(1, b"junk on fd 1\n")
+    return [0.5, float(sensors[1] - sensors[0])]
+
+
 def control_chars(sensors):
     raise RuntimeError("bad\x00byte \x1b[31mred\x1b[0m")
 

@@ -293,6 +293,38 @@ def test_simulate_stdout_is_the_csv_whatever_the_actor_writes_to_file_descriptor
     assert "junk on fd 1" in r.stderr and "thread spam" in r.stderr
 
 
+@pytest.mark.parametrize("command", ["observe", "study"])
+def test_what_an_actor_writes_to_file_descriptor_1_goes_to_standard_error(tmp_path, command):
+    args = ["--out", str(tmp_path / "o")] if command == "observe" else ["--seeds", "1"]
+    r = subprocess.run([sys.executable, "-m", "robotom", command, "--env", "car", "--actor", "helper_actors:fd_writer_seeker",
+                        "--scale", "smoke", *args], capture_output=True, text=True,
+                       env=dict(os.environ, PYTHONPATH=os.path.dirname(__file__) + os.pathsep + os.environ.get("PYTHONPATH", "")))
+    assert r.returncode == 0, r.stderr
+    assert "junk on fd 1" in r.stderr and "junk on fd 1" not in r.stdout
+    if command == "study":  # standard output is the table, and nothing else
+        assert r.stdout.startswith("| world |"), r.stdout[:300]
+
+
+@pytest.mark.parametrize("hidden", ["\u00b2", "4,\u00b3", "\u0664", "\x1c4", "9" * 5000])
+def test_hidden_sizes_are_ascii_whole_numbers(hidden, tmp_path):
+    r = invoke("run", "--env", "car", "--out", tmp_path / "o", "--hidden", hidden)
+    assert_clean_error(r, "--hidden", *(["layer sizes"] if len(hidden) < 100 else []))  # a long value is cut short
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_running_out_of_memory_is_one_line(tmp_path, monkeypatch):
+    from robotom import pipeline
+
+    def too_big(*args, **kwargs):
+        raise MemoryError("Unable to allocate 1.18 GiB for an array with shape (24, 3, 50000, 2, 22)")
+
+    monkeypatch.setattr(pipeline, "run", too_big)
+    r = CliRunner().invoke(main, ["run", "--env", "car", "--scale", "smoke", "--out", str(tmp_path / "o")])
+    assert_clean_error(r, "out of memory (Unable to allocate 1.18 GiB")
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
 def test_a_fifo_or_device_as_a_controller_file_is_refused_not_waited_on(tmp_path):
     fifo = tmp_path / "actor.json"
     os.mkfifo(fifo)

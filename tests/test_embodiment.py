@@ -47,6 +47,9 @@ def test_a_malformed_body_is_a_one_line_error(text, fragment):
         ("axle=4", "car has no body parameter 'axle'"),
         ("steps=10", "no body parameter 'steps'"),
         ("max_speed=-3", "must be positive"),
+        ("max_steering=1e300", "max_steering=1e\\+300 is more than 1000 times from car's 3"),
+        ("max_speed=0.001", "more than 1000 times from car's 40"),
+        ("sensors.angle=4", "within pi of the heading"),
     ],
 )
 def test_a_body_the_world_does_not_have_is_refused_naming_what_it_has(body, fragment):

@@ -287,3 +287,21 @@ def test_two_writers_on_one_out_the_second_is_refused(tmp_path):
     finally:
         first.kill()
         first.wait()
+
+
+def test_a_work_folder_a_failed_command_made_and_left_empty_is_removed(tmp_path):
+    with pytest.raises(RuntimeError):
+        with Output(tmp_path / "out", "reproduce") as place:
+            (place.work_folder() / "runs").mkdir()  # folders only: nothing finished
+            raise RuntimeError("no cluster")
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_work_folder_with_finished_work_survives_a_failed_command(tmp_path):
+    with pytest.raises(RuntimeError):
+        with Output(tmp_path / "out", "reproduce") as place:
+            done = place.work_folder() / "runs" / "car" / "run_00"
+            done.mkdir(parents=True)
+            (done / "report.json").write_text("{}")
+            raise RuntimeError("stopped")
+    assert (tmp_path / ".out.robotom-partial" / "runs" / "car" / "run_00" / "report.json").exists()

@@ -291,3 +291,15 @@ def test_ctrl_c_at_any_moment_of_starting_ends_cleanly(tmp_path):
             bad.append(f"{delay:.3f} s: status {proc.returncode}, {err[-300:]!r}")
     assert not (tmp_path / "out").exists()
     assert not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("address", ["garbage", "ray://localhost:1"])
+def test_a_ray_address_ray_cannot_use_is_one_line_and_leaves_nothing(tmp_path, address):
+    pytest.importorskip("ray")
+    r = subprocess.run([sys.executable, "-m", "robotom", "reproduce", "--out", str(tmp_path / "o"), "--scale", "smoke",
+                        "--runs", "1", "--envs", "car", "--executor", "ray", "--address", address],
+                       capture_output=True, text=True, env=dict(os.environ, RAY_AUTH_MODE="disabled"), timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr and f"--address {address}: Ray cannot connect there" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert os.listdir(tmp_path) == []  # neither the result nor an empty work folder beside it

@@ -92,6 +92,16 @@ def test_a_malformed_track_file_is_one_line_naming_the_row(tmp_path, text, fragm
     assert fragment in msg and "\n" not in msg and str(p) in msg
 
 
+def test_a_file_too_large_to_fit_at_once_is_refused_before_its_grid_is_built(tmp_path):
+    rows = "".join(f"{k},0,0,0,30,0\n{k},10000,1,1,30,0\n" for k in range(11))  # 11 x 100001 poses
+    p = _write(tmp_path, f"{HEADER}\n{rows}")
+    with pytest.raises(RobotomError, match="11 trajectories of up to 100000 steps are 1100011 poses") as exc:
+        read_tracks(p, make_world("epuck"))
+    assert "\n" not in str(exc.value)
+    p = _write(tmp_path, f"{HEADER}\n" + "".join(f"{k},0,0,0,30,0\n{k},10000,1,1,30,0\n" for k in range(9)))
+    assert read_tracks(p, make_world("epuck")).tracks.shape == (9, 100001, 3)  # just under: read
+
+
 def test_a_trap_world_needs_the_traps_and_a_missing_file_is_named(tmp_path):
     p = _write(tmp_path, f"{HEADER}\n0,0,0,0,30,0\n0,0.1,1,0,30,0\n")
     with pytest.raises(RobotomError, match="senses traps: the file needs trap_x and trap_y"):

@@ -87,7 +87,7 @@ def _quiet_unraisable() -> None:
 
 
 class Group(click.Group):
-    """Every command: a RobotomError, OSError or bad option is one line and exit 2; Ctrl-C 130, SIGTERM 143."""
+    """Every command: a RobotomError, OSError, MemoryError or bad option is one line and exit 2; Ctrl-C 130, SIGTERM 143."""
 
     def main(self, args: Any = None, prog_name: str | None = None, complete_var: str | None = None,
              standalone_mode: bool = True, **extra: Any) -> Any:
@@ -133,6 +133,9 @@ class Group(click.Group):
             if isinstance(exc, OSError):  # a file system that says no where no check could foresee it
                 where = f"{exc.filename}: " if exc.filename else ""
                 _fail(f"{where}{exc.strerror or exc}")
+            if isinstance(exc, MemoryError):  # numpy's says how much it asked for
+                _fail(f"out of memory ({str(exc).strip() or 'no more could be allocated'}): fewer or shorter "
+                      "trajectories, or a smaller scale, need less")
             raise
         finally:
             restore_handlers(restore)
@@ -344,7 +347,8 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
         scale, env, world, strategy, observation, embodiment, trajectories=trajectories, generations=generations, metric=metric,
         exploration=exploration, lm_iterations=iterations, model=model, hidden=hidden, refits=refits,
     )
-    with Output(out) as place:  # checked and locked before any work
+    # whatever the actor writes goes to standard error, as robotom's own messages do
+    with Output(out) as place, _actor_output_to_stderr():  # checked and locked before any work
         actor = load_actor(actor_spec, world, timeout=actor_timeout)
         _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(place, world, scale, lambda bar: pipeline.observe(world, actor, seed, config, bar),
@@ -401,7 +405,7 @@ def _actor_output_to_stderr() -> Iterator[Any]:
     sys.stdout.flush()
     saved = os.dup(1)
     os.dup2(2, 1)
-    out = os.fdopen(os.dup(saved), "w")
+    out = os.fdopen(os.dup(saved), "w", encoding=sys.stdout.encoding, errors=sys.stdout.errors)
     try:
         yield out
         out.flush()
@@ -446,7 +450,8 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration], model or [obs.model])
     if not strategy and not config.observation.exact:  # each class its own default (oe-eiv fits only networks)
         variant_list = st.default_strategies(variant_list, world)
-    with Output(out, "study") if out is not None else contextlib.nullcontext() as place:  # checked and locked before any work
+    # checked and locked before any work; whatever the actor writes goes to standard error, the table to standard output
+    with Output(out, "study") if out is not None else contextlib.nullcontext() as place, _actor_output_to_stderr() as stdout:
         actor = load_actor(actor_spec, world, timeout=actor_timeout) if actor_spec else None
         _compile_ahead(dict.fromkeys(v.strategy for v in variant_list))
         bar = TerminalProgress()
@@ -476,7 +481,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
         paired = st.paired_exploration(rows)
         if paired:
             table += "\n\n" + st.paired_table(paired)
-        click.echo(table)  # shown even if the disk then refuses the files
+        click.echo(table, file=stdout)  # shown even if the disk then refuses the files
         click.echo("\n".join(f"{label}: {sec:.1f} s of observer per run" for label, sec in timings.items()), err=True)
         if place is not None:
             staged = place.stage()

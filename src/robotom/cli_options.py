@@ -10,6 +10,7 @@ valid choice.
 from __future__ import annotations
 
 import math
+import re
 from typing import Any, Callable, Sequence
 
 import click
@@ -49,7 +50,9 @@ class LayerSizes(click.ParamType):
         if isinstance(value, tuple):
             return value
         parts = str(value).split(",")
-        if not all(p.strip().isdigit() and 1 <= int(p) <= MAX_HIDDEN for p in parts) or len(parts) > 8:
+        # a few ASCII digits only: str.isdigit is true of a superscript two, and \s of control
+        # characters, which int() refuses; int() refuses over 4300 digits too
+        if not all(re.fullmatch(r"[ \t]*[0-9]{1,4}[ \t]*", p) and 1 <= int(p) <= MAX_HIDDEN for p in parts) or len(parts) > 8:
             self.fail(f"{value!r} is not a comma-separated list of at most 8 layer sizes from 1 to {MAX_HIDDEN}",
                       param, ctx)
         return tuple(int(p) for p in parts)

@@ -128,6 +128,10 @@ def actor_world(world: World, config: EmbodimentConfig, exact: bool = False) -> 
     return engine_world(body, config.engine, config.engine_noise and not exact)
 
 
+#: how far (a factor either way) an actor's body parameter may be from the world's own
+BODY_FACTOR = 1000.0
+
+
 def _body_world(world: World, config: EmbodimentConfig) -> World:
     if not config.body:
         return world
@@ -139,6 +143,12 @@ def _body_world(world: World, config: EmbodimentConfig) -> World:
             raise RobotomError(f"actor body: {world.name} has no body parameter {key!r} (known: {', '.join(known)})")
         if value <= 0 and key != "sensors.angle":
             raise RobotomError(f"actor body: {key} must be positive (got {value:g})")
+        own = float(getattr(world.sensors if key.startswith("sensors.") else world, key.split(".", 1)[-1]))
+        if key == "sensors.angle" and abs(value) > math.pi:
+            raise RobotomError(f"actor body: sensors.angle must be within pi of the heading (got {value:g})")
+        if key != "sensors.angle" and own > 0 and not 1.0 / BODY_FACTOR <= value / own <= BODY_FACTOR:
+            raise RobotomError(f"actor body: {key}={value:g} is more than {BODY_FACTOR:g} times from "
+                               f"{world.name}'s {own:g}: no body that far from the observer's is a mismatch to study")
         if key.startswith("sensors."):
             sensors[key.split(".", 1)[1]] = value
         else:

@@ -155,7 +155,11 @@ def execute_ray(
     if not ray.is_initialized():
         if address:
             _check_reachable(address)
-            ray.init(address=address, log_to_driver=False)
+            try:
+                ray.init(address=address, log_to_driver=False)
+            except Exception as exc:  # a malformed address, no cluster at "auto", Ray Client not installed, ...
+                raise RobotomError(f"--address {address}: Ray cannot connect there "
+                                   f"({type(exc).__name__}: {str(exc).strip() or 'no reason given'})") from None
         else:
             ray.init(
                 num_cpus=workers,

@@ -98,6 +98,7 @@ class Output:
         self._lock_fd: int | None = None
         self._staged: list[Path] = []
         self._made: list[Path] = []  # folders this command created above ``out``
+        self._made_work = False  # whether this command created the work folder (:meth:`work_folder`)
 
     # -- names beside the folder ------------------------------------------
     @property
@@ -208,6 +209,8 @@ class Output:
         for s in self._staged:
             shutil.rmtree(s, ignore_errors=True)
         self._staged.clear()
+        if exc is not None and self._made_work and _holds_no_file(self.partial_path):
+            shutil.rmtree(self.partial_path, ignore_errors=True)  # stopped before any work was kept in it (lock held)
         self.release()
         if exc is not None and not self.path.exists() and not self.partial_path.exists():
             self._remove_made()  # nothing written: not even the folders above ``out``
@@ -245,6 +248,7 @@ class Output:
                 _link_tree(self.path, tmp)
             os.rename(tmp, w)
             self._staged.remove(tmp)
+            self._made_work = True
         else:  # a killed run may have left a half-written file's temporary: it is not part of any result
             from .io import remove_stale_temporaries
 
@@ -328,6 +332,16 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def _holds_no_file(folder: Path) -> bool:
+    """Whether ``folder`` exists and holds folders at most (no file at any depth)."""
+    if not folder.is_dir():
+        return False
+    try:
+        return not any(not p.is_dir() for p in folder.rglob("*"))
+    except OSError:
+        return False
 
 
 def _link_tree(src: Path, dst: Path) -> None:

@@ -46,6 +46,9 @@ REQUIRED = ("trajectory", "t", "x", "y", "light_x", "light_y")
 OPTIONAL = ("heading", "trap_x", "trap_y")
 #: the longest trajectory a file may hold, in steps of the world
 MAX_STEPS = 100_000
+#: the most poses (trajectories times the longest one's steps) a track file may hold: the fit
+#: keeps a Jacobian per pose for each of its starts, kilobytes a pose
+MAX_POSES = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -182,6 +185,11 @@ def read_tracks(path: str | Path, world: World) -> Tracks:
                 what = "light" if tuple(scene_values[:2]) != fixed[-1][:2] else "trap"
                 raise RobotomError(f"{where}: the {what} of trajectory {label!r} moved (it is fixed within a trajectory)")
         frames[-1].append((t, x, y, heading))
+    longest = max(math.floor(fr[-1][0] / world.dt + 1e-6) for fr in frames)  # steps, as on_grid counts them
+    if len(frames) * (longest + 1) > MAX_POSES:  # checked before the grid is built: it is that large
+        raise RobotomError(f"{path}: {len(frames)} trajectories of up to {longest} steps are {len(frames) * (longest + 1)} "
+                           f"poses on the world's grid ({world.dt:g} s), more than the {MAX_POSES} robotom fits at once: "
+                           "fit fewer or shorter trajectories")
     gridded = []
     for label, fr, line in zip(labels, frames, first_row):
         if len(fr) < 2:

@@ -66,7 +66,8 @@ def output_residual_fn(problem: Problem, bank: Bank, horizon: int) -> Callable[[
 
     def residuals(params: np.ndarray) -> np.ndarray:
         pred = rollout(world, params, layers, bank.scene, horizon)[:, :, 1:, :2]
-        return ((pred - target) * mask).reshape(params.shape[0], -1)
+        with np.errstate(invalid="ignore"):  # inf times an unreported frame's 0: NaN, meant
+            return ((pred - target) * mask).reshape(params.shape[0], -1)
 
     return residuals
 
@@ -84,8 +85,10 @@ def output_jacobian_fn(problem: Problem, bank: Bank, horizon: int) -> JacobianFn
         assert got is not None  # exact_jacobians checked the world has kernels
         poses, jac = got
         n = params.shape[0]
-        res = (poses[:, :, 1:, :2] - target) * mask
-        return res.reshape(n, -1), (jac[:, :, 1:] * mask[..., None]).reshape(n, -1, jac.shape[-1])
+        with np.errstate(invalid="ignore"):  # a model that blows up where nothing was reported: NaN, as above
+            res = (poses[:, :, 1:, :2] - target) * mask
+            jac = jac[:, :, 1:] * mask[..., None]
+        return res.reshape(n, -1), jac.reshape(n, -1, jac.shape[-1])
 
     return jacobian
 
