@@ -82,6 +82,7 @@ def test_a_track_without_headings_starts_facing_x_and_may_be_of_any_length(tmp_p
         (f"{HEADER}\n,0,0,0,30,0\n", "row 2: empty trajectory label"),
         (f"{HEADER}\n0,0,0,0,3e7,0\n0,0.1,0,0,3e7,0\n", "row 2: light_x 3e+07 is over 1e6 cm"),
         (f"{HEADER},trap_x\n0,0,0,0,30,0,1\n", "give both trap_x and trap_y"),
+        (f"{HEADER},heading\n0,0,0,0,30,0,0\n0,0.1,1,0,30,0,1e300\n", "row 3: heading 1e+300 is over 1e6 rad"),
     ],
 )
 def test_a_malformed_track_file_is_one_line_naming_the_row(tmp_path, text, fragment):
@@ -111,6 +112,17 @@ def test_a_trap_world_needs_the_traps_and_a_missing_file_is_named(tmp_path):
     (tmp_path / "bin.csv").write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(RobotomError, match="not a text file"):
         read_tracks(tmp_path / "bin.csv", make_world("car"))
+
+
+def test_fit_says_when_a_world_without_trap_sensors_leaves_the_trap_columns_unused(tmp_path):
+    rows = "".join(f"{k},{i / 10:g},{i},{k},30,{k},15,5\n" for k in range(3) for i in range(6))
+    p = _write(tmp_path, f"{HEADER},trap_x,trap_y\n{rows}")
+    r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(p), "--scale", "smoke", "--out", str(tmp_path / "out")])
+    assert r.exit_code == 0, r.output
+    assert "car has no trap sensors, so the file's trap_x and trap_y are not used" in r.stderr
+    r = CliRunner().invoke(main, ["fit", "--env", "car-trap", "--tracks", str(p), "--scale", "smoke", "--out", str(tmp_path / "o2")])
+    assert r.exit_code == 0, r.output
+    assert "not used" not in r.stderr
 
 
 def test_fit_refuses_a_bad_file_before_any_work(tmp_path):

@@ -160,6 +160,8 @@ def read_tracks(path: str | Path, world: World) -> Tracks:
         heading = math.nan
         if "heading" in col and r[col["heading"]].strip():
             heading = _number(r[col["heading"]], "heading", where)
+            if abs(heading) > 1e6:  # an unwrapped heading of a thousand turns is a few thousand radians
+                raise RobotomError(f"{where}: heading {heading:g} is over 1e6 rad (give it in radians)")
         if t < 0:
             raise RobotomError(f"{where}: t {t:g} is negative")
         if t / world.dt > MAX_STEPS:
