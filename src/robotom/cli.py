@@ -510,7 +510,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
 
     world = _world(env)
     recorded = read_tracks(tracks_file, world)  # checked before any work
-    if not world.trap_sensors and bool((abs(recorded.scene.traps) < 1e8).any()):
+    if recorded.traps and not world.trap_sensors:
         click.echo(f"robotom: note: {env} has no trap sensors, so the file's trap_x and trap_y are not used "
                    "(a world that senses traps: --env car-trap)", err=True)
     from .config import noisy_default

@@ -61,6 +61,7 @@ class Tracks:
     labels: tuple[str, ...]
     steps: int
     headings: bool  #: whether any heading after a start was reported
+    traps: bool = False  #: whether the file gave traps (trap_x, trap_y)
 
     @property
     def frames(self) -> int:
@@ -212,7 +213,7 @@ def read_tracks(path: str | Path, world: World) -> Tracks:
     traps = np.array([f[2:] for f in fixed]) if has_trap else None
     scene = Scene.make(lights, traps, tracks[:, 0].copy())
     headings = bool((~np.isnan(tracks[:, 1:, 2])).any())
-    return Tracks(scene, tracks, tuple(labels), steps, headings)
+    return Tracks(scene, tracks, tuple(labels), steps, headings, has_trap)
 
 
 def write_tracks(
