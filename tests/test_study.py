@@ -168,3 +168,57 @@ def test_study_reports_search_or_information(tmp_path):
     assert s["failed_search_bound"] + s["failed_data_bound"] == s["failed"]
     md = (tmp_path / "study.md").read_text()
     assert "Search or information" in md and "| oe-eiv/position/eea | " in md.split("Search or information")[1]
+
+
+from robotom.study import run_one as _RUN_ONE  # noqa: E402  (the unwrapped one, whatever a test patched in)
+
+
+def _study(out, *extra):
+    return CliRunner().invoke(main, ["study", "--env", "car", "--scale", "smoke", "--positions-only", "--position-noise", "0.5",
+                                     "--out", str(out), *extra])
+
+
+def _counting(monkeypatch, stop_after=None):
+    """robotom.study.run_one, counting its calls (and raising Ctrl-C's KeyboardInterrupt after ``stop_after``)."""
+    import robotom.study as st
+
+    calls, real = [], _RUN_ONE
+
+    def counted(world, actor, seed, config, threshold):
+        if stop_after is not None and len(calls) == stop_after:
+            raise KeyboardInterrupt
+        calls.append(seed)
+        return real(world, actor, seed, config, threshold)
+
+    monkeypatch.setattr(st, "run_one", counted)
+    return calls
+
+
+def test_a_killed_study_resumes_without_running_its_finished_seeds_again(tmp_path, monkeypatch):
+    fresh = tmp_path / "fresh"
+    assert _study(fresh, "--seeds", "3").exit_code == 0
+    out = tmp_path / "out"
+    calls = _counting(monkeypatch, stop_after=2)
+    r = _study(out, "--seeds", "3")
+    assert r.exit_code == 130 and calls == [0, 1] and not out.exists()  # stopped during seed 2: no result
+    assert len(list((tmp_path / ".out.robotom-partial" / "rows").glob("*.json"))) == 2  # seeds 0 and 1 kept
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "3").exit_code == 0
+    assert calls == [2]  # only the seed that was not finished
+    for f in ("study.json", "study.md"):
+        assert (out / f).read_bytes() == (fresh / f).read_bytes(), f
+    assert not (tmp_path / ".out.robotom-partial").exists()
+
+
+def test_more_seeds_reuse_the_seeds_done_and_another_configuration_reuses_none(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    assert _study(out, "--seeds", "2").exit_code == 0
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "3").exit_code == 0 and calls == [2]
+    assert len(json.loads((out / "study.json").read_text())["rows"]) == 3
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "2").exit_code == 0 and calls == []  # fewer seeds: the result holds only those
+    assert len(json.loads((out / "study.json").read_text())["rows"]) == 2 and len(list((out / "rows").glob("*.json"))) == 2
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "2", "--threshold", "0.2").exit_code == 0 and calls == [0, 1]  # nothing mixed
+    assert {r["success"] for r in json.loads((out / "study.json").read_text())["rows"]} <= {True, False}

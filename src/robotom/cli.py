@@ -429,7 +429,7 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @click.option("--generations", type=click.IntRange(min=1, max=10**9), default=None, help="ES strategies: estimation generations in all.")
 @ITERATIONS
 @SCALE
-@click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary) and OUT/study.md.")
+@click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary), OUT/study.md and each run in OUT/rows/; the same command after a kill, or with more --seeds, runs only the runs not done.")
 @click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: network, lag, delay, lag+delay, and auto (the class chosen from the bank in each run).")
 @HIDDEN
 @REFITS
@@ -455,8 +455,11 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
         actor = load_actor(actor_spec, world, timeout=actor_timeout) if actor_spec else None
         _compile_ahead(dict.fromkeys(v.strategy for v in variant_list))
         bar = TerminalProgress()
+        # with --out, each finished run is kept in the work folder beside it: the same command resumes
+        work = place.work_folder() if place is not None else None
+        made_of = {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict()}
         try:
-            rows = st.study(world, list(range(seeds)), config, variant_list, actor, threshold, bar)
+            rows = st.study(world, list(range(seeds)), config, variant_list, actor, threshold, bar, work, made_of)
         finally:
             bar.close()
         timings = st.timings(rows)  # seconds: not part of the (reproducible) result files
@@ -483,12 +486,12 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
             table += "\n\n" + st.paired_table(paired)
         click.echo(table, file=stdout)  # shown even if the disk then refuses the files
         click.echo("\n".join(f"{label}: {sec:.1f} s of observer per run" for label, sec in timings.items()), err=True)
-        if place is not None:
-            staged = place.stage()
-            atomic_write_json(staged / "study.json", {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(), "summary": summary, "by_trajectories": curves, "paired_exploration": paired, "rows": rows})
-            atomic_write_text(staged / "study.md", table + "\n")
-            atomic_write_json(staged / "timings.json", timings)
-            place.commit(staged)
+        if work is not None:
+            st.keep_only(work, variant_list, range(seeds))  # the result holds this study's runs, and no others
+            atomic_write_json(work / "study.json", {**made_of, "summary": summary, "by_trajectories": curves, "paired_exploration": paired, "rows": rows})
+            atomic_write_text(work / "study.md", table + "\n")
+            atomic_write_json(work / "timings.json", timings)
+            place.commit(work)
 
 
 @main.command()

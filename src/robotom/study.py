@@ -30,15 +30,19 @@ median and worst held-out error, median ratios, mean time) and
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import itertools
+import json
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
 from .actors import Actor
 from .config import RunConfig, configure as configure_run, noisy_default
+from .io import atomic_write_json, to_json
 from .pipeline import actor_phase, exploit_phase, generators, observe
 from .progress import Progress
 from .worlds.base import World
@@ -132,20 +136,64 @@ def study(
     actor: Actor | None = None,
     threshold: float = 0.1,
     progress: Progress | None = None,
+    work: Path | None = None,
+    fingerprint: Any = None,
 ) -> list[dict[str, Any]]:
-    """One row per (variant, seed); see the module docstring."""
+    """One row per (variant, seed); see the module docstring.
+
+    With a ``work`` folder, each finished row is kept there (``rows/``, atomically) with
+    ``fingerprint`` (what made it: world, actor, configuration, threshold), and a row already
+    there with the same fingerprint is taken instead of run again: a killed study resumes, and one
+    with more seeds reuses the seeds done. A row of another fingerprint is removed, never mixed in.
+    Every row passes through JSON, so a row taken from the folder equals one just run."""
     rows = []
     total = len(seeds) * len(variant_list)
     actors: dict[int, Actor] = {}
+    key = None if work is None else json.loads(to_json(fingerprint))
     for i, (variant, seed) in enumerate(itertools.product(variant_list, seeds)):
-        if actor is None and seed not in actors:
-            actors[seed] = actor_phase(world, config, generators(seed)["actor"])[0]
-        a = actor if actor is not None else actors[seed]
-        row = run_one(world, a, seed, configure(config, variant), threshold)
-        rows.append({"variant": variant.label, **dataclasses.asdict(variant), **row})
+        kept = None if work is None else row_file(work, variant, seed)
+        row = None if kept is None else _kept_row(kept, key)
+        if row is None:
+            if actor is None and seed not in actors:
+                actors[seed] = actor_phase(world, config, generators(seed)["actor"])[0]
+            a = actor if actor is not None else actors[seed]
+            done = run_one(world, a, seed, configure(config, variant), threshold)
+            row = json.loads(to_json({"variant": variant.label, **dataclasses.asdict(variant), **done}))
+            if kept is not None:
+                kept.parent.mkdir(parents=True, exist_ok=True)
+                atomic_write_json(kept, {"fingerprint": key, "row": row})
+        rows.append(row)
         if progress is not None:
             progress("study", i + 1, total)
     return rows
+
+
+def keep_only(work: Path, variant_list: Sequence[Variant], seeds: Sequence[int]) -> None:
+    """Remove from ``work``'s rows those of other variants or seeds (an earlier, larger study's)."""
+    wanted = {row_file(work, v, s).name for v in variant_list for s in seeds}
+    for p in (work / "rows").glob("*.json"):
+        if p.name not in wanted:
+            p.unlink(missing_ok=True)
+
+
+def row_file(work: Path, variant: Variant, seed: int) -> Path:
+    """Where :func:`study` keeps the row of ``variant`` and ``seed`` in ``work``."""
+    return work / "rows" / f"{hashlib.sha256(variant.label.encode()).hexdigest()[:16]}-{seed}.json"
+
+
+def _kept_row(path: Path, fingerprint: Any) -> dict[str, Any] | None:
+    """The row kept at ``path`` if it was made with ``fingerprint``; else None (and a row of another
+    fingerprint, or one that cannot be read, is removed)."""
+    if not path.exists():
+        return None
+    try:
+        kept = json.loads(path.read_text())
+        if kept["fingerprint"] == fingerprint and isinstance(kept["row"], dict):
+            return kept["row"]
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    path.unlink(missing_ok=True)
+    return None
 
 
 def _median(v: list[float]) -> float | None:
