@@ -221,4 +221,4 @@ def test_more_seeds_reuse_the_seeds_done_and_another_configuration_reuses_none(t
     assert len(json.loads((out / "study.json").read_text())["rows"]) == 2 and len(list((out / "rows").glob("*.json"))) == 2
     calls = _counting(monkeypatch)
     assert _study(out, "--seeds", "2", "--threshold", "0.2").exit_code == 0 and calls == [0, 1]  # nothing mixed
-    assert {r["success"] for r in json.loads((out / "study.json").read_text())["rows"]} <= {True, False}
+    assert json.loads((out / "study.json").read_text())["threshold"] == 0.2
