@@ -17,6 +17,13 @@ def wheels(sensors):
     return [0.3 + sensors[1], 0.3 + sensors[0]]
 
 
+def clipping_car(sensors):
+    """A car that clips its commands (never used to set anything in robotom): speed falling with
+    the light's brightness, steering proportional to the sensors' difference, both clipped."""
+    bright = sensors[0] + sensors[1]
+    return [min(1.0, max(-1.0, 1.3 - 1.1 * bright)), min(1.0, max(-1.0, 9.0 * (sensors[0] - sensors[1]) + 0.2))]
+
+
 def raises(sensors):
     raise RuntimeError("motor driver failure")
 

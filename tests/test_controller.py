@@ -275,3 +275,31 @@ def test_a_delayed_network_round_trips_and_runs_with_its_past_readings(tmp_path)
     np.testing.assert_array_equal(both.params[-3:], [0.5, 0.7, 1.5])
     fast = rollout(world, both.params[None], both.layers, scene)[0]
     np.testing.assert_allclose(world.observe(both, scene), fast, atol=1e-9)
+
+
+def test_an_architecture_that_clips_is_never_taken_for_the_papers_and_survives_pickling():
+    import pickle
+
+    from robotom.controller import Layers, clips, model_class
+
+    plain, clipped = layer_sizes(2, (4,), 2), layer_sizes(2, (4,), 2, "clip")
+    assert plain == (2, 4, 2) and hash(plain) == hash((2, 4, 2)) and not clips(plain)
+    assert clipped != (2, 4, 2) and clipped != plain and clips(clipped) and list(clipped) == [2, 4, 2]
+    assert len({plain, clipped}) == 2  # a cache keyed by the architecture keeps them apart
+    assert pickle.loads(pickle.dumps(clipped)) == clipped  # Ray and the process executor pickle it
+    assert clips(Layers(clipped)) and not clips(Layers(clipped, "arctan"))
+    assert "clip" in repr(clipped) and repr(plain) == "(2, 4, 2)"
+    with pytest.raises(AttributeError):
+        clipped.output = "arctan"
+    with pytest.raises(RobotomError, match="unknown output transfer 'tanh'"):
+        Layers((2, 4, 2), "tanh")
+    n = n_params(plain)
+    assert [model_class(n + k, clipped) for k in (0, 2, 1, 3)] == ["clip", "clip+lag", "clip+delay", "clip+lag+delay"]
+    # a clipped network's outputs are its output layer's sums clipped; the hidden layer is arctan
+    params = np.random.default_rng(0).normal(0, 1.0, n)
+    x = np.random.default_rng(1).uniform(-3, 3, (200, 2))
+    w1, b1 = params[:8].reshape(4, 2), params[8:12]
+    w2, b2 = params[12:20].reshape(2, 4), params[20:22]
+    z = (2 / np.pi) * np.arctan(x @ w1.T + b1) @ w2.T + b2
+    np.testing.assert_allclose(forward(params, clipped, x), np.clip(z, -1, 1), rtol=0, atol=1e-12)
+    assert 0 < np.mean(np.abs(z) > 1) < 1

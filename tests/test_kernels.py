@@ -326,6 +326,42 @@ def test_delayed_networks_run_the_same_in_the_kernel_and_the_reference(name):
         assert np.abs(one[3]).max() < 1e-9 and np.abs(one[:3]).max() > 1.0
 
 
+@pytest.mark.parametrize("name", sorted(WORLDS))
+def test_clipped_networks_run_the_same_in_the_kernel_and_the_reference(name):
+    from robotom.controller import Controller
+
+    world = make_world(name)
+    plain, params, scene = random_case(world, np.random.default_rng(6), p=6, k=5)
+    params = 0.5 * params  # linear outputs within the limits on some steps, clipped on others
+    layers = layer_sizes(world.n_inputs, (4,), world.n_outputs, "clip")
+    assert layers != plain and hash(layers) != hash(plain)  # never taken for the paper's network
+    fast = rollout(world, params, layers, scene)
+    assert_steps_match_reference(world, params, layers, scene, fast)
+    early = world.steps // 3
+    assert np.abs(fast - rollout_reference(world, params, layers, scene))[..., : early + 1, :].max() < TOL
+    # the outputs are the output layer's weighted sums, clipped at [-1, 1], and both regimes occur
+    poses = fast[:, :, :-1]
+    lead = poses.shape[:-1]
+    sensed = world.sense(poses, np.broadcast_to(scene.lights[None, :, None], lead + (2,)),
+                         np.broadcast_to(scene.traps[None, :, None], lead + (2,)))
+    hidden = forward(params[:, None, None, : n_params(plain[:2])], plain[:2], sensed)
+    n0 = n_params(plain[:2])
+    w = params[:, n0 : n0 + plain[1] * plain[2]].reshape(-1, plain[2], plain[1])
+    z = np.einsum("poi,pkti->pkto", w, hidden) + params[:, None, None, -plain[2]:]
+    np.testing.assert_allclose(forward(params[:, None, None], layers, sensed), np.clip(z, -1, 1), atol=1e-12)
+    assert 0.1 < np.mean(np.abs(z) > 1) < 0.9
+    # it is not the arctan network
+    assert np.abs(fast - rollout(world, params, plain, scene)).max() > 1.0
+    # the one-step residuals are the clipped network's
+    _assert_onestep_predicts_its_own_path(world, params, layers, scene, fast, 2)
+    # a controller file says so, and reads back as the clipped network
+    ctrl = Controller(name, layers, params[0])
+    assert ctrl.model == "clip" and "clipped outputs" in ctrl.name
+    back = Controller.from_dict(ctrl.to_dict())
+    assert back.layers == layers and back.model == "clip"
+    assert np.abs(world.observe(back, scene) - fast[0])[:, : early + 1].max() < TOL
+
+
 class _Fresh:
     """An actor factory: ``fresh()`` gives the actor of one trajectory (robotom.actors)."""
 

@@ -62,12 +62,21 @@ def test_a_lagged_actor_gets_the_lagged_network_and_is_predicted_better():
     assert auto.report["history"] == plain.report["history"]
 
 
-def test_a_memoryless_actor_keeps_the_network_and_nothing_of_the_run_changes(learned_actor):
+def test_a_memoryless_actor_keeps_the_network_and_nothing_of_the_run_changes():
+    # A smooth memoryless network (weights N(0, 1)), which the plain network fits to micrometres,
+    # so that no class can beat it by MARGIN_CM. (A learned car is chaotic: the free-running fit
+    # of learned car seed 1 is 0.56 cm from the bank, and a lagged network, a superset, came 0.26
+    # cm: which class wins there is the search's luck; the same code chose the network in the last
+    # CI run and the lagged network on this session's machine.)
+    from robotom.controller import Controller, layer_sizes, n_params
+
     world = make_world("car")
-    actor, _ = learned_actor("car", 1)
+    layers = layer_sizes(world.n_inputs, (4,), world.n_outputs)
+    actor = Controller("car", layers, np.random.default_rng(3).normal(0.0, 1.0, n_params(layers)))
     auto = pipeline.observe(world, actor, 1, _quick("car", model="auto"))
     plain = pipeline.observe(world, actor, 1, _quick("car"))
     assert auto.report["model_selection"]["chosen"] == "network"
+    assert auto.report["model_selection"]["bank_distance"]["network"] < selection.MARGIN_CM
     assert np.array_equal(auto.eea.models, plain.eea.models)
     assert auto.report["heldout"] == plain.report["heldout"]
     assert "model_selection" not in plain.report
@@ -165,3 +174,27 @@ def test_refits_alone_refit_the_named_class(learned_actor):
     assert record["chosen"] in record["candidates"]
     with pytest.raises(RobotomError, match="refits must be at least 0"):
         ObserverConfig(refits=-1)
+
+
+def test_auto_clip_fits_the_chosen_class_clipped_twin_and_keeps_it_for_a_vehicle_that_clips():
+    cfg = _quick("epuck", model="auto+clip").observer
+    assert cfg.model == "network" and cfg.select_models == AUTO_CLASSES and cfg.select_clipped
+    assert not _quick("epuck", model="auto").observer.select_clipped
+    assert not configure(_quick("epuck", model="auto+clip"), model="clip").observer.select_clipped
+    assert [selection.clipped_twin(m) for m in ("network", "lag", "delay")] == ["clip", "clip+lag", "clip+delay"]
+    with pytest.raises(RobotomError, match="clipped twin"):
+        ObserverConfig(model="clip", select_clipped=True)
+    # epuck_seeker clips its commands (min(1, ...)): the clipped twin follows the bank far more
+    # closely than any arctan class, is kept, and predicts the held-out lights better
+    world = make_world("epuck")
+    actor = load_actor("robotom.braitenberg:epuck_seeker", world)
+    small = dict(trajectories=6, lm_iterations=40)
+    auto = pipeline.observe(world, actor, 0, configure(scale_config("quick", "epuck"), "lm", model="auto+clip", **small))
+    plain = pipeline.observe(world, actor, 0, configure(scale_config("quick", "epuck"), "lm", **small))
+    chosen = auto.report["model_selection"]
+    assert chosen["candidates"][:3] == list(AUTO_CLASSES) and chosen["candidates"][-1].startswith("clip")
+    assert chosen["chosen"] == chosen["candidates"][-1]
+    scores = chosen["bank_distance"]
+    assert scores[chosen["chosen"]] < 0.5 * min(scores[m] for m in AUTO_CLASSES)
+    assert auto.eea.layers.output == "clip"
+    assert auto.report["heldout"]["tom_single"]["mean"] < 0.5 * plain.report["heldout"]["tom_single"]["mean"]

@@ -229,3 +229,32 @@ def test_a_model_with_state_recovers_the_state_of_an_actor_that_has_it(actor, mo
             read = lags if model == "lag" else delays
             np.testing.assert_allclose(read(res.models[0], actor.layers), state, atol=0.05)
     assert err[model] < 0.5 < err["network"], err
+
+
+@pytest.mark.parametrize("env, spec", [("epuck", "robotom.braitenberg:epuck_seeker"),
+                                       ("epuck", "robotom.braitenberg:epuck_seeker_lag()"),
+                                       ("car", "helper_actors:clipping_car")])
+def test_the_clipped_network_identifies_a_hand_written_vehicle_the_arctan_network_only_approximates(env, spec):
+    """``epuck_seeker`` clips its commands (``min(1, ...)``) on about half its steps: the clipped
+    network (linear outputs clipped at the motors' limits) holds it with small weights and
+    identifies it, with its motor lag for the lagged seeker, where the arctan network's search
+    ends far from it; so too a car that clips both commands, written for this test alone."""
+    from robotom.actors import load_actor
+
+    world = make_world(env)
+    actor = load_actor(spec, world)
+    factory = spec
+    observe = lambda scene: observe_actor(world, actor, scene)
+    base = RunConfig(observer=ObserverConfig(trajectories=6, lm_iterations=40))
+    held = decode(world, random_placements(world, 10, np.random.default_rng(5)))
+    truth = observe(held)
+    lagged = factory.endswith("()")
+    err = {}
+    for kind in (("lag", "clip+lag") if lagged else ("network", "clip")):
+        cfg = configure(base, "lm", model=kind).observer
+        res = Observer(world, cfg).run(observe, np.random.default_rng(1))
+        assert (res.layers.output == "clip") == kind.startswith("clip")
+        pred = rollout(world, res.models[:1], res.layers, held)[0]
+        err[kind] = float(np.linalg.norm(pred[..., :2] - truth[..., :2], axis=-1).mean())
+    clipped, arctan = ("clip+lag", "lag") if lagged else ("clip", "network")
+    assert err[clipped] < 0.1 and err[clipped] * 5 < err[arctan], err

@@ -32,8 +32,12 @@ STEPS = 20  # short paths: differences of a long free run amplify rounding where
 
 def case(world, rng, lagged, p=3, k=3):
     """``lagged``: False (the plain network), True (lagged networks), "delay" (delayed networks,
-    with delays away from whole steps, where the derivative is one-sided) or "lag+delay"."""
-    layers = layer_sizes(world.n_inputs, (4,), world.n_outputs)
+    with delays away from whole steps, where the derivative is one-sided), "lag+delay", or "clip"
+    and "clip+lag" (clipped networks: linear outputs clipped at [-1, 1])."""
+    clipped = isinstance(lagged, str) and lagged.startswith("clip")
+    layers = layer_sizes(world.n_inputs, (4,), world.n_outputs, "clip" if clipped else "arctan")
+    if clipped:
+        lagged = True if lagged == "clip+lag" else False
     params = rng.normal(0, 0.6, (p, n_params(layers)))
     if lagged is True or lagged == "lag+delay":
         params = np.c_[params, rng.uniform(0.2, 0.9, (p, 2))]
@@ -52,7 +56,8 @@ def assert_close(jac, ref):
     assert np.abs(jac - ref).max() <= REL_TOL * scale
 
 
-@pytest.mark.parametrize("lagged", [False, True, "delay", "lag+delay"], ids=["network", "lag", "delay", "lag+delay"])
+@pytest.mark.parametrize("lagged", [False, True, "delay", "lag+delay", "clip", "clip+lag"],
+                         ids=["network", "lag", "delay", "lag+delay", "clip", "clip+lag"])
 @pytest.mark.parametrize("name", KERNEL_WORLDS)
 def test_rollout_jacobian_matches_differences_of_the_reference(name, lagged):
     world = make_world(name)
@@ -65,7 +70,8 @@ def test_rollout_jacobian_matches_differences_of_the_reference(name, lagged):
     assert_close(jac, rollout_jacobian_reference(world, params, layers, scene, STEPS))
 
 
-@pytest.mark.parametrize("lagged", [False, True, "delay", "lag+delay"], ids=["network", "lag", "delay", "lag+delay"])
+@pytest.mark.parametrize("lagged", [False, True, "delay", "lag+delay", "clip", "clip+lag"],
+                         ids=["network", "lag", "delay", "lag+delay", "clip", "clip+lag"])
 @pytest.mark.parametrize("name", KERNEL_WORLDS)
 def test_onestep_jacobian_matches_differences_of_the_reference(name, lagged):
     world = make_world(name)

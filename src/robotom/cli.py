@@ -430,7 +430,7 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @ITERATIONS
 @SCALE
 @click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary), OUT/study.md and each run in OUT/rows/; the same command after a kill, or with more --seeds, runs only the runs not done.")
-@click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: network, lag, delay, lag+delay, and auto (the class chosen from the bank in each run).")
+@click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: network, lag, delay, lag+delay, clip, clip+lag, clip+delay, clip+lag+delay, auto and auto+clip (the class chosen from the bank in each run).")
 @HIDDEN
 @REFITS
 @observation_options

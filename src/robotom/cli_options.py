@@ -88,9 +88,9 @@ def exploration_names() -> Sequence[str]:
 
 
 def model_names() -> Sequence[str]:
-    from .observer_config import AUTO_MODEL, MODELS
+    from .observer_config import AUTO_CLIP_MODEL, AUTO_MODEL, MODELS
 
-    return (*MODELS, AUTO_MODEL)
+    return (*MODELS, AUTO_MODEL, AUTO_CLIP_MODEL)
 
 
 def scale_names() -> Sequence[str]:
@@ -153,7 +153,7 @@ METRIC = click.option("--metric", type=RegistryChoice(metric_names), default=Non
 STRATEGY = click.option("--strategy", cls=StrategyOption, type=RegistryChoice(strategy_names), default=None)
 ITERATIONS = click.option("--iterations", type=click.IntRange(min=1, max=10**6), default=None, help="Strategies lm, oe: Levenberg-Marquardt iterations per EEA cycle. [default: the scale's]")
 EXPLORATION = click.option("--exploration", type=RegistryChoice(exploration_names), default=None, help="Next light: where the models disagree most (eea) or at random. [default: eea]")
-MODEL = click.option("--model", type=RegistryChoice(model_names), default=None, help="The observer's model class: 'network', the actor's own (memoryless); 'lag', the same with a learned first-order lag on each motor (state, for actors whose motors lag); 'delay', the same reading its sensors a learned number of steps late, up to 4 (for actors that act on old readings); 'lag+delay', both; 'auto', the plain network's EEA, then the network, 'lag' and 'delay' each fitted to the final bank and the one that follows it most closely kept (about three times the time). [default: network]")
+MODEL = click.option("--model", type=RegistryChoice(model_names), default=None, help="The observer's model class: 'network', the actor's own (memoryless); 'lag', the same with a learned first-order lag on each motor (state, for actors whose motors lag); 'delay', the same reading its sensors a learned number of steps late, up to 4 (for actors that act on old readings); 'lag+delay', both; 'clip', the network with linear output neurons clipped at the motors' limits (for actors whose commands are clipped, not squashed, as hand-written vehicles' are), and 'clip+lag', 'clip+delay', 'clip+lag+delay'; 'auto', the plain network's EEA, then the network, 'lag' and 'delay' each fitted to the final bank and the one that follows it most closely kept (about three times the time); 'auto+clip', the same and then the chosen class's clipped twin (clip, clip+lag, clip+delay) fitted too (about four times). [default: network]")
 SCALE = click.option("--scale", type=RegistryChoice(scale_names), default="quick", show_default=True, help="smoke: seconds, learns little; quick: the default; paper: the paper's sizes.")
 
 

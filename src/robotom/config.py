@@ -31,7 +31,7 @@ from .embodiment import EmbodimentConfig
 from .errors import RobotomError
 from .exploitation import ExploitConfig
 from .observation import ObservationConfig
-from .observer_config import AUTO_CLASSES, AUTO_MODEL, ObserverConfig
+from .observer_config import AUTO_CLASSES, AUTO_CLIP_MODEL, AUTO_MODEL, ObserverConfig
 from .strategies import get_strategy
 
 SCALES = ("smoke", "quick", "paper")
@@ -164,10 +164,12 @@ def configure(config: RunConfig, strategy: str | None = None, **observer: Any) -
     if unknown:
         raise RobotomError(f"unknown observer setting(s) {', '.join(unknown)}")
     fields.update({k: v for k, v in observer.items() if v is not None})
-    if fields.get("model") == AUTO_MODEL:  # the plain network's EEA, then the class chosen from the bank
-        fields.update(model=AUTO_CLASSES[0], select_models=AUTO_CLASSES)
+    if fields.get("model") in (AUTO_MODEL, AUTO_CLIP_MODEL):  # the plain network's EEA, then the class chosen
+        clipped = fields["model"] == AUTO_CLIP_MODEL  # from the bank (and its clipped twin, for auto+clip)
+        fields.update(model=AUTO_CLASSES[0], select_models=AUTO_CLASSES, select_clipped=clipped)
     elif "model" in fields:
         fields.setdefault("select_models", ())
+        fields.setdefault("select_clipped", False)
     return dataclasses.replace(config, observer=dataclasses.replace(config.observer, **fields))
 
 

@@ -46,6 +46,19 @@ that range as a lag's is, follows the network's (N_w + 1 numbers); a
 controller file gives it as ``"sensor_delay": d``. A delay of 0 is the
 plain network. A network may have both (``"lag+delay"``: the two lags, then
 the delay, N_w + 3 numbers), which holds the other three classes.
+
+**Clipped networks** (``"clip"``), a model class for actors whose commands
+are clipped rather than squashed: the same hidden layers, and output
+neurons that are linear and then clipped at the motors' limits, ``y =
+clip(b + sum_i w_i x_i, -1, 1)``, as every body in robotom clips its motor
+commands. A hand-written vehicle such as
+:func:`robotom.braitenberg.epuck_seeker` (``min(1, ...)``) is held exactly
+by this class with weights of about 1, where the arctan class needs weights
+in the thousands to imitate the clip (README, "Clipped outputs"). It is a
+departure from the paper's transfer, so it is never the default: the
+output transfer is part of the architecture (:class:`Layers`), it has as
+many numbers as the plain network, and a controller file says
+``"transfer": "2/pi*arctan, outputs clip(z, -1, 1)"``.
 """
 
 from __future__ import annotations
@@ -69,6 +82,10 @@ from .io import atomic_write_text
 FORMAT = "robotom-controller"
 VERSION = 1
 TRANSFER = "2/pi*arctan"
+#: the transfer a clipped network's file gives (:class:`Layers`, ``output="clip"``)
+TRANSFER_CLIP = "2/pi*arctan, outputs clip(z, -1, 1)"
+#: the output neurons' transfers: the paper's arctan, or linear and clipped at the motors' limits
+OUTPUTS = ("arctan", "clip")
 DEFAULT_HIDDEN: tuple[int, ...] = (4,)
 
 #: a controller file larger than this is refused (a 2-4-2 network takes 1 KiB;
@@ -80,8 +97,57 @@ MAX_DEPTH = 32
 MAX_LAYER_SIZE = 100_000
 
 
-def layer_sizes(n_inputs: int, hidden: Sequence[int], n_outputs: int) -> tuple[int, ...]:
-    return (int(n_inputs), *(int(h) for h in hidden), int(n_outputs))
+class Layers(tuple):
+    """A network's architecture: its layer sizes, inputs first (a tuple of ints, as everywhere), and
+    the transfer of its output neurons, ``output``: ``"arctan"`` (the paper's, every neuron) or
+    ``"clip"`` (the clipped networks of the module docstring).
+
+    It equals the plain tuple of its sizes only where its outputs are arctan, so an architecture
+    whose outputs are clipped is never mistaken for the paper's; it survives pickling (Ray). A
+    slice is a plain tuple of sizes."""
+
+    output: str
+
+    def __new__(cls, sizes: Sequence[int], output: str | None = None) -> "Layers":
+        out = tuple.__new__(cls, (int(n) for n in sizes))
+        output = output_of(sizes) if output is None else output
+        if output not in OUTPUTS:
+            raise RobotomError(f"unknown output transfer {output!r} (known: {', '.join(OUTPUTS)})")
+        out.__dict__["output"] = output
+        return out
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("Layers is immutable")
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, tuple) and tuple.__eq__(self, other) and output_of(other) == self.output
+
+    def __ne__(self, other: object) -> bool:
+        return not self == other
+
+    def __hash__(self) -> int:
+        return tuple.__hash__(self) if self.output == "arctan" else hash((tuple(self), self.output))
+
+    def __repr__(self) -> str:
+        return tuple.__repr__(self) if self.output == "arctan" else f"Layers({tuple(self)!r}, output={self.output!r})"
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Layers, (tuple(self), self.output))
+
+
+def output_of(layers: Sequence[int]) -> str:
+    """The output neurons' transfer of an architecture (``"arctan"`` for a plain tuple of sizes)."""
+    return getattr(layers, "output", "arctan")
+
+
+def clips(layers: Sequence[int]) -> bool:
+    """Whether an architecture's output neurons are linear and clipped (:class:`Layers`)."""
+    return output_of(layers) == "clip"
+
+
+def layer_sizes(n_inputs: int, hidden: Sequence[int], n_outputs: int, output: str = "arctan") -> Layers:
+    """The architecture of a network with these inputs, hidden layers and outputs."""
+    return Layers((int(n_inputs), *(int(h) for h in hidden), int(n_outputs)), output)
 
 
 def n_params(layers: Sequence[int]) -> int:
@@ -95,22 +161,33 @@ LAG_MAX = 0.99
 
 #: the longest sensor delay of a delayed network, in steps
 DELAY_MAX = 4.0
-#: the model classes (``--model``): the plain network, the lagged, the delayed network, and both
-MODEL_CLASSES = ("network", "lag", "delay", "lag+delay")
+#: the model classes (``--model``): the plain network, the lagged, the delayed network, both, and
+#: the clipped network (linear outputs clipped at the motors' limits), lagged or delayed too
+MODEL_CLASSES = ("network", "lag", "delay", "lag+delay", "clip", "clip+lag", "clip+delay", "clip+lag+delay")
+#: the classes a flat vector's size tells apart (a clipped network's architecture says it clips)
+_STATE_CLASSES = ("network", "lag", "delay", "lag+delay")
+
+
+def model_output(model: str) -> str:
+    """The output transfer of model class ``model`` (:data:`OUTPUTS`)."""
+    return "clip" if "clip" in model.split("+") else "arctan"
 
 
 def model_size(layers: Sequence[int], model: str) -> int:
     """Numbers in a model's flat vector: N_w, and the two lags of a lagged network (``"lag"``),
-    the delay of a delayed one (``"delay"``), or both (``"lag+delay"``)."""
+    the delay of a delayed one (``"delay"``), or both (``"lag+delay"``); a clipped network has N_w."""
     parts = model.split("+")
     return n_params(layers) + (int(layers[-1]) if "lag" in parts else 0) + (1 if "delay" in parts else 0)
 
 
 def model_class(size: int, layers: Sequence[int]) -> str:
     """Which of :data:`MODEL_CLASSES` a flat vector of ``size`` numbers is, for networks of ``layers``
-    (a lag is one per motor: only for networks with two outputs)."""
-    for kind in MODEL_CLASSES:
+    (a lag is one per motor: only for networks with two outputs; an architecture that clips its
+    outputs, :class:`Layers`, is a clipped network, ``"clip"``, ``"clip+lag"``, ...)."""
+    for kind in _STATE_CLASSES:
         if size == model_size(layers, kind) and ("lag" not in kind or layers[-1] == 2):
+            if clips(layers):
+                return "clip" if kind == "network" else f"clip+{kind}"
             return kind
     raise RobotomError(f"a model of {size} numbers fits neither layers {list(layers)} ({n_params(layers)}) "
                        f"nor their lagged ({model_size(layers, 'lag')}), delayed ({model_size(layers, 'delay')}) "
@@ -173,17 +250,20 @@ def lags(params: np.ndarray, layers: Sequence[int]) -> np.ndarray:
 def forward(params: np.ndarray, layers: Sequence[int], x: np.ndarray) -> np.ndarray:
     """Outputs of networks ``params`` (``(..., N_w)``) on inputs ``x`` (``(..., n_in)``).
 
-    Reference implementation; leading dimensions broadcast.
+    Reference implementation; leading dimensions broadcast. The output layer of an architecture
+    that clips (:class:`Layers`) is linear, clipped at [-1, 1].
     """
     off = 0
     h = np.asarray(x, dtype=np.float64)
     lead = params.shape[:-1]
-    for n_in, n_out in zip(layers[:-1], layers[1:]):
+    last = len(layers) - 2
+    for l, (n_in, n_out) in enumerate(zip(layers[:-1], layers[1:])):
         w = params[..., off : off + n_in * n_out].reshape(lead + (n_out, n_in))
         off += n_in * n_out
         b = params[..., off : off + n_out]
         off += n_out
-        h = (2.0 / math.pi) * np.arctan(b + np.einsum("...oi,...i->...o", w, h))
+        z = b + np.einsum("...oi,...i->...o", w, h)
+        h = np.clip(z, -1.0, 1.0) if l == last and clips(layers) else (2.0 / math.pi) * np.arctan(z)
     return h
 
 
@@ -198,7 +278,7 @@ class Controller:
     def __post_init__(self) -> None:
         p = np.asarray(self.params, dtype=np.float64).reshape(-1)
         object.__setattr__(self, "params", p)
-        object.__setattr__(self, "layers", tuple(int(n) for n in self.layers))
+        object.__setattr__(self, "layers", Layers(self.layers))
         try:
             model_class(p.size, self.layers)
         except RobotomError:
@@ -256,7 +336,8 @@ class Controller:
     def name(self) -> str:
         lag = {(True, False): " with motor lag", (False, True): " with sensor delay",
                (True, True): " with motor lag and sensor delay"}.get((self.lagged, self.delayed), "")
-        return f"network {'-'.join(map(str, self.layers))}{lag} for {self.world}"
+        clip = " with clipped outputs" if clips(self.layers) else ""
+        return f"network {'-'.join(map(str, self.layers))}{clip}{lag} for {self.world}"
 
     # -- nested weight lists, as in the file ---------------------------------
     def unpack(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -275,7 +356,7 @@ class Controller:
             "version": VERSION,
             "world": self.world,
             "layers": list(self.layers),
-            "transfer": TRANSFER,
+            "transfer": TRANSFER_CLIP if clips(self.layers) else TRANSFER,
             "weights": [w.tolist() for w in weights],
             "biases": [b.tolist() for b in biases],
         }
@@ -304,8 +385,10 @@ class Controller:
             raise bad(f"'version' must be the integer {VERSION}, not {_json_kind(version)}")
         if version != VERSION:
             raise bad(f"unsupported version {_short(version)} (expected {VERSION})")
-        if data.get("transfer", TRANSFER) != TRANSFER:
-            raise bad(f"unsupported transfer function {_short(data['transfer'])} (expected {TRANSFER!r})")
+        transfer = data.get("transfer", TRANSFER)
+        if transfer not in (TRANSFER, TRANSFER_CLIP):
+            raise bad(f"unsupported transfer function {_short(data['transfer'])} "
+                      f"(expected {TRANSFER!r} or {TRANSFER_CLIP!r})")
         world = data.get("world")
         if not isinstance(world, str):
             raise bad("missing 'world'" if world is None else f"'world' must be a string, not {_json_kind(world)}")
@@ -370,7 +453,8 @@ class Controller:
             if not 0 <= delay <= DELAY_MAX:
                 raise bad(f"'sensor_delay' must lie in [0, {DELAY_MAX:g}] (steps)")
             flat.append(np.array([delay], dtype=np.float64))
-        return Controller(world=world, layers=tuple(layers), params=np.concatenate(flat))
+        output = "clip" if transfer == TRANSFER_CLIP else "arctan"
+        return Controller(world=world, layers=Layers(layers, output), params=np.concatenate(flat))
 
     @staticmethod
     def load(path: str | Path, world: Any | None = None) -> "Controller":

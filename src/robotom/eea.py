@@ -38,7 +38,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .controller import Controller, layer_sizes
+from .controller import Controller, layer_sizes, model_output
 from .es import ESState, SelfAdaptiveES
 from .observer_config import ObserverConfig
 from .placement import decode, placement_dim, random_placements
@@ -153,7 +153,7 @@ class Observer:
         self.world = world
         self.config = config
         self.strategy = config.search
-        self.layers = layer_sizes(world.n_inputs, config.hidden, world.n_outputs)
+        self.layers = layer_sizes(world.n_inputs, config.hidden, world.n_outputs, model_output(config.model))
         self.problem = Problem(world, self.layers, config)
         self.explore_es = SelfAdaptiveES(placement_dim(world), config.explore_es)
 

@@ -37,7 +37,7 @@ from the Schur complement: one iteration costs a few one-step evaluations
 and O(T) small solves per trajectory, not a dense system over thousands of
 unknowns. All models are fitted at once, each with its own damping.
 
-Only memoryless models are fitted so (``model="network"``): a lagged or
+Only memoryless models are fitted so (``model="network"`` or ``"clip"``): a lagged or
 delayed model's step depends on more than the pose.
 """
 

@@ -15,6 +15,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .controller import clips
 from .errors import RobotomError
 from .kernels import CAR_BODY, EPUCK_BODY
 from .rollout import HEADING_SCALE
@@ -59,6 +60,8 @@ class JaxModel:
         dt, vmax, third = (float(v) for v in body_p[:3])
         radius, angle, lref, tref = (float(v) for v in sensor_p[:4])
         ca, sa = math.cos(angle), math.sin(angle)
+        if clips(layers):
+            raise RobotomError("JAX model: the clipped network is not written in JAX (the arctan network is)")
         layers = tuple(int(n) for n in layers)
         steps = world.steps if steps is None else int(steps)
 

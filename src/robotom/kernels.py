@@ -28,7 +28,10 @@ none), folded into ``[0, DELAY_MAX]`` steps (:func:`_fold_delay`), and the
 network reads at step ``t`` the readings ``(1 - f) s[t - i] + f s[t - i -
 1]`` (``i`` the delay's whole part, ``f`` the rest, the first reading
 before step 0; :func:`robotom.controller.delayed_inputs`). The lag and the
-delay are the models' only state.
+delay are the models' only state. A clipped network's (``clip_out`` 1, a
+:class:`robotom.controller.Layers` whose ``output`` is ``"clip"``) output
+neurons are linear and clipped at [-1, 1] (:func:`_clip1`) instead of
+arctan.
 
 Bodies are named by integer codes, :data:`CAR_BODY` = 0 and
 :data:`EPUCK_BODY` = 1 (:data:`BODIES` maps every known code to its name;
@@ -130,6 +133,24 @@ def _delay_parts(value):
     d = _fold_delay(value)
     i = int(math.floor(d))
     return i, d - i
+
+
+@njit(cache=True, error_model="numpy")
+def _clip1(z):
+    """A clipped network's output neuron, ``clip(z, -1, 1)`` (NaN stays NaN)."""
+    return -1.0 if z < -1.0 else (1.0 if z > 1.0 else z)
+
+
+@njit(cache=True, error_model="numpy")
+def _transfer(z, j, n, clipped):
+    """Neuron ``j``'s transfer on its weighted sums ``z[j, :n]`` (the lanes or the steps), in place:
+    ``(2/pi) arctan`` (Section 3), or for a clipped network's output neuron :func:`_clip1`."""
+    if clipped:
+        for i in range(n):
+            z[j, i] = _clip1(z[j, i])
+    else:
+        for i in range(n):
+            z[j, i] = TWO_OVER_PI * atan(z[j, i])
 
 
 @njit(cache=True, error_model="numpy")
@@ -261,12 +282,13 @@ def _lanes(n_pairs, n_threads):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, lag_off=-1,
-                   n_threads=1, delay_off=-1):
+                   n_threads=1, delay_off=-1, clip_out=0):
     """Fill ``out[p, k, t] = (x, y, heading)`` for every controller, scene and step.
 
     params (P, N_w) float64 (``N_w + 2`` for lagged networks, ``lag_off`` =
     ``N_w``; one more column for a delay, ``delay_off`` its index: the last;
-    :func:`robotom.controller.state_offsets`); layers (L,) int64; lights,
+    :func:`robotom.controller.state_offsets`); clip_out 1 for a clipped network's linear, clipped
+    outputs; layers (L,) int64; lights,
     traps (K, 2); starts (K, 3); body a code of :data:`BODIES`; out (P, K,
     steps + 1, 3), written in place.
 
@@ -283,12 +305,12 @@ def rollout_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p
     lanes = _lanes(n_pairs, n_threads)
     for blk in prange((n_pairs + lanes - 1) // lanes):
         _rollout_block(np.int64(blk), lanes, params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap,
-                       steps, out, lag_off, delay_off)
+                       steps, out, lag_off, delay_off, clip_out)
 
 
 @njit(cache=True, error_model="numpy")
 def _rollout_block(blk, B, params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, lag_off,
-                   delay_off):
+                   delay_off, clip_out):
     """Block ``blk`` of ``B`` pairs of :func:`rollout_kernel`."""
     n_k = lights.shape[0]
     n_w = params.shape[1]
@@ -367,8 +389,7 @@ def _rollout_block(blk, B, params, layers, lights, traps, starts, body, body_p, 
                 for q in range(n_in):
                     for i in range(B):
                         z[j, i] += w[row + q, i] * a[q, i]
-                for i in range(B):
-                    z[j, i] = TWO_OVER_PI * atan(z[j, i])
+                _transfer(z, j, B, clip_out and l == n_layers - 2)
             off = boff + n_out
             cur = 1 - cur
         o = buf[cur]
@@ -433,7 +454,7 @@ def distance_kernel(model, actor, metric, out):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p, n_trap, heading_scale, out, lag_off=-1,
-                   delay_off=-1):
+                   delay_off=-1, clip_out=0):
     """One-step (teacher-forced) residuals of every controller on observed poses.
 
     A lagged network (``lag_off`` >= 0) carries its motor state along the
@@ -454,7 +475,7 @@ def onestep_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p,
     scratch = np.empty((n_pairs, 2, _width(layers), poses.shape[1] - 1))
     for idx in prange(n_pairs):
         _onestep_pair(np.int64(idx), params, layers, poses, sensed, scratch, body, body_p, heading_scale, out, lag_off,
-                      delay_off)
+                      delay_off, clip_out)
 
 
 @njit(cache=True, error_model="numpy")
@@ -475,7 +496,8 @@ def delayed_sensed(sensed_k, n_in, whole, frac):
 
 
 @njit(cache=True, error_model="numpy")
-def _onestep_pair(idx, params, layers, poses, sensed, scratch, body, body_p, heading_scale, out, lag_off, delay_off):
+def _onestep_pair(idx, params, layers, poses, sensed, scratch, body, body_p, heading_scale, out, lag_off, delay_off,
+                  clip_out):
     """Pair ``idx`` (model ``idx // K``, scene ``idx % K``) of :func:`onestep_kernel`."""
     n_k = poses.shape[0]
     n_t = poses.shape[1] - 1
@@ -506,8 +528,7 @@ def _onestep_pair(idx, params, layers, poses, sensed, scratch, body, body_p, hea
                 wq = w[row + q]
                 for t in range(n_t):
                     z[j, t] += wq * a[q, t]
-            for t in range(n_t):
-                z[j, t] = TWO_OVER_PI * atan(z[j, t])
+            _transfer(z, j, n_t, clip_out and l == n_layers - 2)
         off = boff + n_out
         cur = 0 if l == 0 else 1 - cur
     o = scratch[idx, cur]

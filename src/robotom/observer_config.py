@@ -23,12 +23,16 @@ from .strategies import DEFAULT_STRATEGY, ROBUST_ES, CMAConfig, Strategy, get_st
 EXPLORATIONS = ("eea", "random")
 #: the model classes: the plain network (memoryless, the actor's own class), the lagged network
 #: (the same with a first-order lag on each output: state, for actors whose motors lag) and the
-#: delayed network (the same reading its sensors a fitted number of steps late), and both
+#: delayed network (the same reading its sensors a fitted number of steps late), both, and the
+#: clipped network (linear output neurons clipped at the motors' limits: robotom.controller)
 MODELS = MODEL_CLASSES
 #: ``--model auto``: the EEA with the plain network, then each of these classes fitted to the final
 #: bank and the one that follows it most closely kept (:mod:`robotom.selection`)
 AUTO_MODEL = "auto"
 AUTO_CLASSES = ("network", "lag", "delay")
+#: ``--model auto+clip``: ``auto``, then the chosen class's clipped twin (``clip``, ``clip+lag``,
+#: ``clip+delay``) fitted to the final bank too, and kept where it follows the bank more closely
+AUTO_CLIP_MODEL = "auto+clip"
 
 
 @dataclass(frozen=True)
@@ -64,6 +68,10 @@ class ObserverConfig:
     #: more fits of ``model`` to the final bank from fresh starts, kept where one follows the bank
     #: more closely than the EEA's models (and the other classes'): a second search (``--refits``)
     refits: int = 0
+    #: after the class is chosen (``select_models``, ``refits``), fit its clipped twin (linear outputs
+    #: clipped at the motors' limits: ``network`` -> ``clip``, ``lag`` -> ``clip+lag``) to the final
+    #: bank too, and keep it by the same rule (:mod:`robotom.selection`; ``--model auto+clip``)
+    select_clipped: bool = False
 
     def __post_init__(self) -> None:
         strategy = get_strategy(self.strategy)  # an unknown name fails here
@@ -76,6 +84,8 @@ class ObserverConfig:
             raise RobotomError(f"unknown model class {bad[0]!r} to select among (known: {', '.join(MODELS)})")
         if self.select_models and self.model not in self.select_models:
             raise RobotomError(f"the model classes to select among ({', '.join(self.select_models)}) must include the EEA's, {self.model!r}")
+        if self.select_clipped and self.model.startswith("clip"):
+            raise RobotomError(f"the clipped twin of {self.model!r} is itself: select_clipped needs an arctan class")
         if self.refits < 0:
             raise RobotomError("refits must be at least 0")
         if self.exploration not in EXPLORATIONS:

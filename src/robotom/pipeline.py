@@ -262,7 +262,7 @@ def choose_class(
 ) -> EEAResult:
     """:func:`robotom.selection.select_class` where ``config.observer.select_models`` or ``refits``
     ask for it (``--model auto``, ``--refits N``); else ``result``."""
-    if not (config.observer.select_models or config.observer.refits):
+    if not (config.observer.select_models or config.observer.refits or config.observer.select_clipped):
         return result
     if rng is None:
         raise RobotomError("choosing the model class needs a generator")

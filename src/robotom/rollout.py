@@ -7,7 +7,8 @@ the Numba kernel when the world has one and the NumPy reference otherwise
 :func:`rollout_reference` is the plain, slow version of the same thing that
 the kernel is tested against. Both run lagged networks too (a model's
 flat vector with two motor lags after its weights, and delayed networks, with
-a sensor delay after them: :mod:`robotom.controller`).
+a sensor delay after them), and clipped networks (an architecture whose
+outputs are linear and clipped: :class:`robotom.controller.Layers`).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numba
 import numpy as np
 
 from . import kernels, precompile
-from .controller import delayed_inputs, delays, forward, is_delayed, is_lagged, lags, n_params, state_offsets
+from .controller import clips, delayed_inputs, delays, forward, is_delayed, is_lagged, lags, n_params, state_offsets
 from .errors import RobotomError
 from .worlds.base import Scene, World
 
@@ -109,6 +110,7 @@ def rollout(
         lag_off,
         numba.get_num_threads(),
         delay_off,
+        int(clips(layers)),
     )
     return out
 
@@ -175,6 +177,7 @@ def onestep_residuals(
         out,
         lag_off,
         delay_off,
+        int(clips(layers)),
     )
     return out
 

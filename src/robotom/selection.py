@@ -21,8 +21,15 @@ The rule was set on seeds 0-4 of the learned car and a few seeds of the
 hand-written actors with lag and delay (README, "Choosing the class from
 the data"); the studies there measure it on 20 seeds.
 
+With :attr:`~robotom.observer_config.ObserverConfig.select_clipped`
+(``--model auto+clip``) the chosen class's clipped twin (the same state,
+linear outputs clipped at the motors' limits: :mod:`robotom.controller`,
+"Clipped networks") is fitted to the final bank last, and replaces it by
+the same rule: a hand-written vehicle that clips its commands is held by
+the twin exactly, a learned actor's arctan outputs by the arctan class.
+
 The extra fits cost one observer's estimation each: ``auto`` takes about
-three times the plain network's time. Nothing of the EEA changes (its
+three times the plain network's time, ``auto+clip`` four. Nothing of the EEA changes (its
 lights, its trajectories, its history); the chosen class's models replace
 the EEA's in the result. The result's ``selection`` (``report.json``'s ``model_selection``) says what
 each class scored and which was kept.
@@ -68,9 +75,15 @@ def fit_class(world: World, config: ObserverConfig, result: EEAResult, model: st
               progress: Callable[[str, int, int], None] | None = None) -> EEAResult:
     """Models of class ``model`` fitted to ``result``'s bank, with ``config``'s strategy, schedule and
     budget (:class:`robotom.eea.Replay`)."""
-    cfg = dataclasses.replace(config, model=model, select_models=())
+    cfg = dataclasses.replace(config, model=model, select_models=(), select_clipped=False)
     hooks = [_Progress(progress, model)] if progress is not None else []
     return Replay(world, cfg, result.scene, result.trajectories).fit(rng, hooks)
+
+
+def clipped_twin(model: str) -> str:
+    """The clipped network with the state of class ``model``: ``network`` -> ``clip``, ``lag`` ->
+    ``clip+lag`` (:mod:`robotom.controller`, "Clipped networks")."""
+    return "clip" if model == "network" else f"clip+{model}"
 
 
 def better(candidate: float, chosen: float) -> bool:
@@ -105,6 +118,13 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
         if better(scores[model], scores[chosen]):
             chosen = model
     candidates = [*dict.fromkeys([config.model, *config.select_models]), *refits]
+    if config.select_clipped:  # the chosen class's clipped twin, from a generator spawned after the others'
+        twin = clipped_twin(chosen.split("#")[0])
+        fits[twin] = fit_class(world, config, result, twin, rng.spawn(1)[0], progress)
+        scores[twin] = bank_distance(world, fits[twin])
+        candidates.append(twin)
+        if better(scores[twin], scores[chosen]):
+            chosen = twin
     record = {
         "candidates": candidates,
         "bank_distance": {m: (scores[m] if np.isfinite(scores[m]) else None) for m in candidates},
@@ -115,4 +135,5 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
     if chosen == config.model:
         return dataclasses.replace(result, selection=record)
     pick = fits[chosen]
-    return dataclasses.replace(result, models=pick.models, fitness=pick.fitness, members=pick.members, selection=record)
+    return dataclasses.replace(result, models=pick.models, fitness=pick.fitness, members=pick.members, layers=pick.layers,
+                               selection=record)

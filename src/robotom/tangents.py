@@ -18,7 +18,8 @@ the poses these kernels return are the rollout kernel's bit for bit):
   respect to the pose ``(x, y, h)`` are written out in :func:`_sensor_d`;
 - network layers ``z_j = b_j + sum_i W_ji a_i``, ``a'_j = (2/pi) atan z_j``
   (Section 3): ``dz_j = sum_i W_ji da_i + a_i dW_ji + db_j``,
-  ``da'_j = (2/pi) dz_j / (1 + z_j^2)``;
+  ``da'_j = (2/pi) dz_j / (1 + z_j^2)``; a clipped network's outputs
+  ``clip(z_j, -1, 1)``: ``dz_j`` inside the limits, 0 beyond them;
 - the motor lag ``m <- a m + (1 - a) o`` (lagged networks): ``dm <- a dm +
   (1 - a) do + (m - o) da``, with ``da = +-1`` for the lag's own parameter
   (the triangle fold of :func:`robotom.kernels._lag`);
@@ -47,10 +48,10 @@ import numpy as np
 from numba import njit, prange
 
 from . import precompile
-from .controller import state_offsets
+from .controller import clips, state_offsets
 from .fastmath import atan, sincos
-from .kernels import (CAR_BODY, DELAY_MAX, DELAY_SLOTS, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _constants,
-                      _delay_parts, _lag, _residual, _unpack, _width, delayed_sensed, observed_inputs)
+from .kernels import (CAR_BODY, DELAY_MAX, DELAY_SLOTS, EPUCK_BODY, LAG_MAX, TWO_OVER_PI, _body_step, _clip1,
+                      _constants, _delay_parts, _lag, _residual, _unpack, _width, delayed_sensed, observed_inputs)
 from .rollout import HEADING_SCALE, _kernel_spec, onestep_residuals_reference, rollout_reference
 from .worlds.base import Scene, World
 
@@ -113,8 +114,9 @@ def _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, b
 
 
 @njit(cache=True, error_model="numpy")
-def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_tan, given):
+def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_tan, given, clip_out):
     """The network (:func:`robotom.controller.forward`) with tangents; returns ``(outputs, their tangents)``.
+    With ``clip_out`` the output neurons are a clipped network's (linear, clipped at [-1, 1]).
 
     The inputs' tangents are ``part[i] . (dx, dy, dh)`` (``state_tan`` rows 0-2): a free
     run's inputs depend on the parameters through the pose; with ``given``, they are
@@ -154,8 +156,12 @@ def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_ta
             for i in range(n_in):
                 tnxt[j, row + i] += cur[i]
             tnxt[j, boff + j] += 1.0
-            nxt[j] = TWO_OVER_PI * atan(s)
-            f = TWO_OVER_PI / (1.0 + s * s)
+            if clip_out and l == layers.shape[0] - 2:
+                nxt[j] = _clip1(s)
+                f = 1.0 if -1.0 < s < 1.0 else 0.0
+            else:
+                nxt[j] = TWO_OVER_PI * atan(s)
+                f = TWO_OVER_PI / (1.0 + s * s)
             for n in range(n_tan):
                 tnxt[j, n] *= f
         off = boff + n_out
@@ -239,7 +245,7 @@ def _scratch(layers, n_pairs, n_tan):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def rollout_jacobian_kernel(params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps,
-                            out, jac, lag_off=-1, delay_off=-1):
+                            out, jac, lag_off=-1, delay_off=-1, clip_out=0):
     """:func:`robotom.kernels.rollout_kernel` (``out`` the same poses, bit for bit) and
     ``jac[p, k, t, c, n]``, the derivative of position ``c`` (x, y) at step ``t`` with respect
     to parameter ``n`` of model ``p``; jac (P, K, steps + 1, 2, N), written in place."""
@@ -248,12 +254,12 @@ def rollout_jacobian_kernel(params, layers, lights, traps, starts, body, body_p,
     tans, states, parts = _scratch(layers, n_pairs, params.shape[1])
     for idx in prange(n_pairs):
         _rollout_jacobian_pair(np.int64(idx), params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap,
-                               steps, out, jac, lag_off, delay_off, scratch, tans, states, parts)
+                               steps, out, jac, lag_off, delay_off, clip_out, scratch, tans, states, parts)
 
 
 @njit(cache=True, error_model="numpy")
 def _rollout_jacobian_pair(idx, params, layers, lights, traps, starts, body, body_p, sensor_p, n_trap, steps, out, jac,
-                           lag_off, delay_off, scratch, tans, states, parts):
+                           lag_off, delay_off, clip_out, scratch, tans, states, parts):
     """Pair ``idx`` (model ``idx // K``, scene ``idx % K``) of :func:`rollout_jacobian_kernel`."""
     n_k = lights.shape[0]
     n_tan = params.shape[1]
@@ -291,7 +297,7 @@ def _rollout_jacobian_pair(idx, params, layers, lights, traps, starts, body, bod
         _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, buf_a, part)
         if delayed:
             _delayed_d(t, whole, frac, slope, delay_off, buf_a, tans[idx, 0], part, st, hist, thist, n_in, n_tan)
-        o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan, delayed)
+        o, to = _forward_d(w, layers, buf_a, buf_b, tans[idx, 0], tans[idx, 1], part, st, n_tan, delayed, clip_out)
         if lag_off >= 0:
             m0, m1 = _lagged_d(w, lag_off, o, to, m0, m1, st, n_tan)
             v, turn = _body_step(body, dt, vmax, third, m0, m1)
@@ -322,7 +328,7 @@ def _rollout_jacobian_pair(idx, params, layers, lights, traps, starts, body, bod
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, sensor_p, n_trap, heading_scale,
-                            out, jac, lag_off=-1, delay_off=-1):
+                            out, jac, lag_off=-1, delay_off=-1, clip_out=0):
     """:func:`robotom.kernels.onestep_kernel` (``out`` the same residuals, bit for bit) and
     ``jac[p, k, t, c, n]``, the derivative of residual component ``c`` (dx, dy, scaled
     dheading) at step ``t`` with respect to parameter ``n``; jac (P, K, T, 3, N), in place.
@@ -337,12 +343,12 @@ def onestep_jacobian_kernel(params, layers, poses, lights, traps, body, body_p, 
     sensed = observed_inputs(layers, poses, lights, traps, sensor_p, n_trap)  # inputs, cos h, sin h
     for idx in prange(params.shape[0] * poses.shape[0]):
         _onestep_jacobian_pair(np.int64(idx), params, layers, poses, sensed, body, body_p, heading_scale, out, jac,
-                               lag_off, delay_off)
+                               lag_off, delay_off, clip_out)
 
 
 @njit(cache=True, error_model="numpy")
 def _onestep_jacobian_pair(idx, params, layers, poses, sensed, body, body_p, heading_scale, out, jac, lag_off,
-                           delay_off):
+                           delay_off, clip_out):
     """Pair ``idx`` (model ``idx // K``, scene ``idx % K``) of :func:`onestep_jacobian_kernel`."""
     n_k = poses.shape[0]
     n_t = poses.shape[1] - 1
@@ -400,10 +406,15 @@ def _onestep_jacobian_pair(idx, params, layers, poses, sensed, body, body_p, hea
                     tz[j, row + q, t] += a[q, t]
             for t in range(n_t):
                 tz[j, boff + j, t] += 1.0
+            clipped = clip_out and l == n_layers - 2  # a clipped network's output neurons
             for t in range(n_t):
                 s = z[j, t]
-                z[j, t] = TWO_OVER_PI * atan(s)
-                f = TWO_OVER_PI / (1.0 + s * s)
+                if clipped:
+                    z[j, t] = _clip1(s)
+                    f = 1.0 if -1.0 < s < 1.0 else 0.0
+                else:
+                    z[j, t] = TWO_OVER_PI * atan(s)
+                    f = TWO_OVER_PI / (1.0 + s * s)
                 for n in range(n_tan):
                     tz[j, n, t] *= f
         off = boff + n_out
@@ -450,7 +461,7 @@ def _args(world: World, params: np.ndarray, layers: Sequence[int]):
         return None
     params = np.ascontiguousarray(np.atleast_2d(params), dtype=np.float64)
     lag_off, delay_off = state_offsets(params.shape[1], layers)
-    return params, np.asarray(layers, dtype=np.int64), lag_off, delay_off, spec
+    return params, np.asarray(layers, dtype=np.int64), lag_off, delay_off, int(clips(layers)), spec
 
 
 def rollout_jacobian(
@@ -461,14 +472,14 @@ def rollout_jacobian(
     args = _args(world, params, layers)
     if args is None:
         return None
-    params, lay, lag_off, delay_off, (body, body_p, sensor_p, n_trap) = args
+    params, lay, lag_off, delay_off, clip_out, (body, body_p, sensor_p, n_trap) = args
     steps = world.steps if steps is None else int(steps)
     out = np.empty((params.shape[0], len(scene), steps + 1, 3))
     jac = np.empty((params.shape[0], len(scene), steps + 1, 2, params.shape[1]))
     precompile.wait("rollout_jacobian")
     rollout_jacobian_kernel(params, lay, np.ascontiguousarray(scene.lights), np.ascontiguousarray(scene.traps),
                             np.ascontiguousarray(scene.starts), body, body_p, sensor_p, n_trap, steps, out, jac,
-                            lag_off, delay_off)
+                            lag_off, delay_off, clip_out)
     return out, jac
 
 
@@ -481,14 +492,14 @@ def onestep_jacobian(
     args = _args(world, params, layers)
     if args is None:
         return None
-    params, lay, lag_off, delay_off, (body, body_p, sensor_p, n_trap) = args
+    params, lay, lag_off, delay_off, clip_out, (body, body_p, sensor_p, n_trap) = args
     n_t = traj.shape[1] - 1
     out = np.empty((params.shape[0], len(scene), n_t, 3))
     jac = np.empty((params.shape[0], len(scene), n_t, 3, params.shape[1]))
     precompile.wait("onestep_jacobian")
     onestep_jacobian_kernel(params, lay, np.ascontiguousarray(traj, dtype=np.float64),
                             np.ascontiguousarray(scene.lights), np.ascontiguousarray(scene.traps), body, body_p,
-                            sensor_p, n_trap, float(heading_scale), out, jac, lag_off, delay_off)
+                            sensor_p, n_trap, float(heading_scale), out, jac, lag_off, delay_off, clip_out)
     return out, jac
 
 

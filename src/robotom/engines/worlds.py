@@ -9,7 +9,7 @@ from typing import Any, ClassVar, Sequence
 
 import numpy as np
 
-from ..controller import Controller, DELAY_MAX, delayed_inputs, delays, forward, is_delayed, is_lagged, lags, n_params
+from ..controller import Controller, DELAY_MAX, Layers, delayed_inputs, delays, forward, is_delayed, is_lagged, lags, n_params
 from ..guard import GuardedCalls
 from ..worlds.base import Scene, World
 from ..worlds.car import CarTrapWorld, CarWorld
@@ -69,7 +69,7 @@ class EngineWorld:
         lights = np.tile(scene.lights, (n_p, 1))
         traps = np.tile(scene.traps, (n_p, 1))
         starts = np.tile(scene.starts, (n_p, 1))
-        layer_key = repr(tuple(int(n) for n in layers)).encode()
+        layer_key = repr(Layers(layers)).encode()  # sizes, and the outputs' transfer where it clips
         keys = [params[b // n_k].tobytes() + layer_key + self._scene_key(scene, b % n_k, steps) for b in range(n_p * n_k)]
         seeds = self._seeds(keys)
         out = np.empty((n_p * n_k, steps + 1, 3))

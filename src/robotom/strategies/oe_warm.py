@@ -218,7 +218,7 @@ class OEEIVStrategy(OEStepsStrategy):
     description = "oe-steps with warm models fitted by errors in variables (weights and every pose together)"
     #: a lagged or delayed model's step depends on more than the pose (:mod:`robotom.eiv`): such
     #: models are fitted as ``oe-steps`` fits them
-    model_classes = ("network",)
+    model_classes = ("network", "clip")
 
     def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
         # the joint fit's iterations (each a one-step Jacobian and four one-step evaluations per
