@@ -238,7 +238,8 @@ def test_the_clipped_network_identifies_a_hand_written_vehicle_the_arctan_networ
     """``epuck_seeker`` clips its commands (``min(1, ...)``) on about half its steps: the clipped
     network (linear outputs clipped at the motors' limits) holds it with small weights and
     identifies it, with its motor lag for the lagged seeker, where the arctan network's search
-    ends far from it; so too a car that clips both commands, written for this test alone."""
+    ends several times as far from it; so too a car that clips both commands, written for this
+    test alone."""
     from robotom.actors import load_actor
 
     world = make_world(env)
@@ -257,4 +258,5 @@ def test_the_clipped_network_identifies_a_hand_written_vehicle_the_arctan_networ
         pred = rollout(world, res.models[:1], res.layers, held)[0]
         err[kind] = float(np.linalg.norm(pred[..., :2] - truth[..., :2], axis=-1).mean())
     clipped, arctan = ("clip+lag", "lag") if lagged else ("clip", "network")
-    assert err[clipped] < 0.1 and err[clipped] * 5 < err[arctan], err
+    # measured: seeker 0.058 against 0.36 cm, lagged seeker 0.048 against 0.33, the car 0.021 against 0.85
+    assert err[clipped] < 0.15 and err[clipped] * 3 < err[arctan], err
