@@ -52,9 +52,10 @@ are clipped rather than squashed: the same hidden layers, and output
 neurons that are linear and then clipped at the motors' limits, ``y =
 clip(b + sum_i w_i x_i, -1, 1)``, as every body in robotom clips its motor
 commands. A hand-written vehicle such as
-:func:`robotom.braitenberg.epuck_seeker` (``min(1, ...)``) is held exactly
-by this class with weights of about 1, where the arctan class needs weights
-in the thousands to imitate the clip (README, "Clipped outputs"). It is a
+:func:`robotom.braitenberg.epuck_seeker` (``min(1, ...)``) is held by this
+class without a saturated neuron, where the arctan class can imitate the
+clip only with weights far beyond a search's starts (README, "Clipped
+outputs"). It is a
 departure from the paper's transfer, so it is never the default: the
 output transfer is part of the architecture (:class:`Layers`), it has as
 many numbers as the plain network, and a controller file says
