@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .controller import MODEL_CLASSES
+from .controller import MODEL_CLASSES, model_output
 from .errors import RobotomError
 from .es import ESConfig
 from .lm import LMConfig
@@ -84,7 +84,7 @@ class ObserverConfig:
             raise RobotomError(f"unknown model class {bad[0]!r} to select among (known: {', '.join(MODELS)})")
         if self.select_models and self.model not in self.select_models:
             raise RobotomError(f"the model classes to select among ({', '.join(self.select_models)}) must include the EEA's, {self.model!r}")
-        if self.select_clipped and self.model.startswith("clip"):
+        if self.select_clipped and model_output(self.model) == "clip":
             raise RobotomError(f"the clipped twin of {self.model!r} is itself: select_clipped needs an arctan class")
         if self.refits < 0:
             raise RobotomError("refits must be at least 0")

@@ -114,6 +114,15 @@ def _sense_d(x, y, ch, sh, ca, sa, lx, ly, tx, ty, radius, lref, tref, n_trap, b
 
 
 @njit(cache=True, error_model="numpy")
+def _transfer_d(s, clipped):
+    """A neuron's transfer at its weighted sum ``s`` and the transfer's slope there: ``(2/pi)
+    arctan`` (Section 3), or a clipped network's output neuron (slope 1 within the limits, 0 beyond)."""
+    if clipped:
+        return _clip1(s), (1.0 if -1.0 < s < 1.0 else 0.0)
+    return TWO_OVER_PI * atan(s), TWO_OVER_PI / (1.0 + s * s)
+
+
+@njit(cache=True, error_model="numpy")
 def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_tan, given, clip_out):
     """The network (:func:`robotom.controller.forward`) with tangents; returns ``(outputs, their tangents)``.
     With ``clip_out`` the output neurons are a clipped network's (linear, clipped at [-1, 1]).
@@ -156,12 +165,7 @@ def _forward_d(params, layers, buf_a, buf_b, tan_a, tan_b, part, state_tan, n_ta
             for i in range(n_in):
                 tnxt[j, row + i] += cur[i]
             tnxt[j, boff + j] += 1.0
-            if clip_out and l == layers.shape[0] - 2:
-                nxt[j] = _clip1(s)
-                f = 1.0 if -1.0 < s < 1.0 else 0.0
-            else:
-                nxt[j] = TWO_OVER_PI * atan(s)
-                f = TWO_OVER_PI / (1.0 + s * s)
+            nxt[j], f = _transfer_d(s, clip_out and l == layers.shape[0] - 2)
             for n in range(n_tan):
                 tnxt[j, n] *= f
         off = boff + n_out
@@ -408,13 +412,7 @@ def _onestep_jacobian_pair(idx, params, layers, poses, sensed, body, body_p, hea
                 tz[j, boff + j, t] += 1.0
             clipped = clip_out and l == n_layers - 2  # a clipped network's output neurons
             for t in range(n_t):
-                s = z[j, t]
-                if clipped:
-                    z[j, t] = _clip1(s)
-                    f = 1.0 if -1.0 < s < 1.0 else 0.0
-                else:
-                    z[j, t] = TWO_OVER_PI * atan(s)
-                    f = TWO_OVER_PI / (1.0 + s * s)
+                z[j, t], f = _transfer_d(z[j, t], clipped)
                 for n in range(n_tan):
                     tz[j, n, t] *= f
         off = boff + n_out
