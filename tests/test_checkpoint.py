@@ -51,7 +51,7 @@ def test_checkpoint_from_another_configuration_is_refused(tmp_path, learned_acto
     observe = lambda scene: observe_actor(world, actor, scene)
     ckpt = tmp_path / "eea.npz"
     Observer(world, ObserverConfig(generations=20, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
-    with pytest.raises(RobotomError, match="another world or configuration"):
+    with pytest.raises(RobotomError, match="another world, actor or configuration"):
         Observer(world, ObserverConfig(generations=40, trajectories=2)).run(observe, np.random.default_rng(0), [Checkpoint(ckpt)])
     ckpt.write_bytes(b"garbage")
     with pytest.raises(RobotomError, match="unreadable"):
@@ -76,5 +76,30 @@ def test_a_checkpoint_of_an_actor_that_lived_otherwise_is_refused(tmp_path):
     pipeline.observe(world, actor, 0, config, checkpoint=ckpt)
     assert ckpt.exists()
     pipeline.observe(world, actor, 0, config, checkpoint=ckpt)  # the same settings resume
-    with pytest.raises(RobotomError, match="another world or configuration"):
+    with pytest.raises(RobotomError, match="another world, actor or configuration"):
         pipeline.observe(world, actor, 0, embodied(config, actuator_noise=0.05), checkpoint=ckpt)
+
+
+def test_a_checkpoint_of_another_actor_is_refused(tmp_path):
+    """The bank in a checkpoint is one actor's: resuming it with another actor (another
+    callable, or a network with other weights) is refused, not resumed into a bank of two."""
+    from robotom import pipeline
+    from robotom.actors import load_actor
+    from robotom.config import scale_config
+    from robotom.controller import Controller, layer_sizes, n_params
+    from robotom.errors import RobotomError
+    from robotom.worlds import make_world
+
+    world = make_world("car")
+    config = scale_config("smoke", "car")
+    ckpt = tmp_path / "eea.ckpt.npz"
+    pipeline.observe(world, load_actor("robotom.braitenberg:car_seeker", world), 0, config, checkpoint=ckpt)
+    with pytest.raises(RobotomError, match="another world, actor or configuration"):
+        pipeline.observe(world, load_actor("robotom.braitenberg:car_curving", world), 0, config, checkpoint=ckpt)
+    layers = layer_sizes(2, (4,), 2)
+    w = np.random.default_rng(0).normal(0, 1, n_params(layers))
+    ckpt.unlink()
+    pipeline.observe(world, Controller("car", layers, w), 0, config, checkpoint=ckpt)
+    pipeline.observe(world, Controller("car", layers, w.copy()), 0, config, checkpoint=ckpt)  # the same weights resume
+    with pytest.raises(RobotomError, match="another world, actor or configuration"):
+        pipeline.observe(world, Controller("car", layers, w + 1e-12), 0, config, checkpoint=ckpt)

@@ -155,7 +155,7 @@ def fake_run(n_traps=5, cycles=3):
 def test_run_data_arrays_holds_what_the_figures_need():
     actor, _, eea, ex, passive, _ = fake_run()
     a = run_data_arrays(actor, eea, ex, passive)
-    expected = set(runfolder.NPZ_ARRAYS) | {"bank_lights", "bank_traps"}
+    expected = set(runfolder.NPZ_ARRAYS) | {"bank_lights", "bank_traps", "actor_output", "model_output"}
     expected |= {f"exploit_{w}_{s}" for w in ("light_angles", "errors") for s in STRATEGIES}
     assert set(a) == expected
     np.testing.assert_array_equal(a["actor_params"], actor.params)
@@ -187,6 +187,30 @@ def test_write_run_writes_every_file_and_load_run_reads_it(tmp_path):
     np.testing.assert_array_equal(run.trace, eea.trace)
     np.testing.assert_array_equal(run.exploit_light_angles["tom_single"], ex.light_angles["tom_single"])
     assert run.cycle_trajectories() == [1, 2, 3]
+
+
+def test_a_run_of_clipped_models_reads_back_clipped_and_an_older_file_as_arctan(tmp_path):
+    """The output transfer is part of the models' architecture: a run folder of clipped models
+    reads back as clipped (so its figures run the models as the observer fitted them), one
+    written before the transfer was kept reads as the paper's arctan, and a bad value is a
+    one-line error naming the file."""
+    from robotom.controller import Layers, model_class, output_of
+
+    actor, models, eea, ex, passive, report = fake_run()
+    eea.layers = Layers(LAYERS, "clip")
+    a = run_data_arrays(actor, eea, ex, passive)
+    out = tmp_path / "run"
+    write_run(out, report, [Controller("car", eea.layers, m) for m in models], actor, a)
+    run = load_run(out)
+    assert output_of(run.model_layers) == "clip" and output_of(run.actor_layers) == "arctan"
+    assert model_class(run.model_params.shape[1], run.model_layers) == "clip"
+    older = {k: v for k, v in a.items() if k not in ("actor_output", "model_output")}
+    write_arrays(out / "data.npz", older, RUN_DATA)
+    assert output_of(load_run(out).model_layers) == "arctan"
+    write_arrays(out / "data.npz", {**a, "model_output": np.asarray("tanh")}, RUN_DATA)
+    with pytest.raises(RobotomError) as e:
+        load_run(out)
+    one_line(e, "data.npz", "model_output", "arctan, clip")
 
 
 def test_report_json_is_written_last(tmp_path, monkeypatch):

@@ -222,3 +222,38 @@ def test_more_seeds_reuse_the_seeds_done_and_another_configuration_reuses_none(t
     calls = _counting(monkeypatch)
     assert _study(out, "--seeds", "2", "--threshold", "0.2").exit_code == 0 and calls == [0, 1]  # nothing mixed
     assert json.loads((out / "study.json").read_text())["threshold"] == 0.2
+
+
+def test_a_study_of_an_actor_changed_in_place_runs_again_instead_of_mixing(tmp_path, monkeypatch):
+    """A kept run belongs to the actor that made it, not to the actor's name: an actor file
+    rewritten with other weights, or the module of a MODULE:NAME actor edited, makes every seed
+    run again; the same actor, unchanged, reuses them."""
+    import sys
+
+    import numpy as np
+
+    from robotom.controller import Controller, layer_sizes, n_params
+
+    layers = layer_sizes(2, (4,), 2)
+    path = tmp_path / "actor.json"
+    Controller("car", layers, np.random.default_rng(0).normal(0, 1, n_params(layers))).save(path)
+    out = tmp_path / "out"
+    assert _study(out, "--seeds", "2", "--actor", str(path)).exit_code == 0
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "2", "--actor", str(path)).exit_code == 0 and calls == []
+    Controller("car", layers, np.random.default_rng(1).normal(0, 1, n_params(layers))).save(path)
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "2", "--actor", str(path)).exit_code == 0 and calls == [0, 1]
+
+    module = tmp_path / "my_vehicle.py"
+    module.write_text("def drive(s):\n    return [0.5, s[0] - s[1]]\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "out2"
+    assert _study(out, "--seeds", "1", "--actor", "my_vehicle:drive").exit_code == 0
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "1", "--actor", "my_vehicle:drive").exit_code == 0 and calls == []
+    module.write_text("def drive(s):\n    return [0.6, s[0] - s[1]]\n")
+    sys.modules.pop("my_vehicle", None)
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "1", "--actor", "my_vehicle:drive").exit_code == 0 and calls == [0]
+    sys.modules.pop("my_vehicle", None)

@@ -24,7 +24,9 @@ returns the actor's poses under the scenes the observer chose.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import importlib
+import inspect
 import os
 import sys
 from dataclasses import dataclass
@@ -99,6 +101,33 @@ class ActorFactory:
 
 
 Actor = Controller | CallableActor | ActorFactory
+
+
+def _source_digest(obj: Any) -> str | None:
+    """SHA-256 of the source file of the module that defines ``obj`` (a function, a class, or an
+    instance of one), or None where it has none (a built-in, code typed at a prompt)."""
+    target = obj if inspect.isroutine(obj) or inspect.isclass(obj) else type(obj)
+    try:
+        source = inspect.getsourcefile(target) or inspect.getfile(target)
+        return hashlib.sha256(Path(source).read_bytes()).hexdigest()
+    except (TypeError, OSError):
+        return None
+
+
+def identity(actor: Any) -> dict[str, Any]:
+    """What an actor *is*, for whatever must not mix the work of two actors (an EEA checkpoint,
+    a study's kept runs): a network by its architecture and weights, not by the file it came
+    from, so that an actor file rewritten in place is another actor; ``MODULE:NAME`` and
+    ``MODULE:NAME()`` by their name and the source file that defines them, so that editing that
+    file is another actor too. (Code the file imports from elsewhere is not covered.)"""
+    if isinstance(actor, Controller):
+        digest = hashlib.sha256(repr(actor.layers).encode() + np.ascontiguousarray(actor.params, dtype=np.float64).tobytes())
+        return {"kind": "network", "world": actor.world, "layers": repr(actor.layers), "sha256": digest.hexdigest()}
+    if isinstance(actor, CallableActor):
+        return {"kind": "callable", "name": actor.name, "source_sha256": _source_digest(actor.fn)}
+    if isinstance(actor, ActorFactory):
+        return {"kind": "factory", "name": actor.name, "source_sha256": _source_digest(actor.make)}
+    return {"kind": type(actor).__qualname__, "source_sha256": _source_digest(actor)}
 
 
 def _user_code(spec: str, what: str, thunk: Callable[[], Any]) -> Any:

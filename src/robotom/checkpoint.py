@@ -8,7 +8,7 @@ start, the loop continues from it. A killed run, resumed, ends with the
 same result as an uninterrupted one. The generator comes back as a new
 object (the caller's is never overwritten), with its seed sequence's spawn
 counter, so strategies that spawn child generators (``cmaes``) resume
-exactly too. A checkpoint made with another world or configuration is
+exactly too. A checkpoint made with another world, actor or configuration is
 refused with a one-line error.
 """
 
@@ -103,7 +103,7 @@ def load(path: str | Path, observer: Observer, context: dict[str, Any] | None = 
         return None
     a, meta = loaded
     if meta.get("fingerprint") != fingerprint(observer, context):
-        raise RobotomError(f"checkpoint {path} was made with another world or configuration; delete it to start afresh")
+        raise RobotomError(f"checkpoint {path} was made with another world, actor or configuration; delete it to start afresh")
     try:
         n = int(a["n_islands"])
         islands = []

@@ -439,7 +439,7 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, hidden, refits, observation, embodiment, light_angles) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
-    from .actors import load_actor
+    from .actors import identity, load_actor
     from .io import atomic_write_json, atomic_write_text
     from .outdir import Output
     from .progress import TerminalProgress
@@ -458,6 +458,8 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
         # with --out, each finished run is kept in the work folder beside it: the same command resumes
         work = place.work_folder() if place is not None else None
         made_of = {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict()}
+        if actor is not None:  # what the actor is, not only its name: rows of an actor since changed are run again
+            made_of["actor_identity"] = identity(actor)
         try:
             rows = st.study(world, list(range(seeds)), config, variant_list, actor, threshold, bar, work, made_of)
         finally:

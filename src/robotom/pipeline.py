@@ -49,7 +49,7 @@ import numpy as np
 
 from . import __version__
 from .actor_learning import learn_actor
-from .actors import Actor, observe_actor
+from .actors import Actor, identity, observe_actor
 from .config import RunConfig
 from .controller import Controller
 from .checkpoint import Checkpoint
@@ -246,7 +246,8 @@ def observer_phase(
     """
     chain: list[Hook] = [HeldoutHook(*heldout)]
     if checkpoint is not None:
-        chain.append(Checkpoint(checkpoint, context=config.to_dict()))  # how and where the actor lives too
+        # how and where the actor lives, and which actor it is (a checkpoint of another is refused)
+        chain.append(Checkpoint(checkpoint, context={**config.to_dict(), "actor": identity(actor)}))
     if progress is not None:
         chain.append(ProgressHook(progress))
     chain.extend(hooks)

@@ -24,6 +24,9 @@ Format version :data:`FORMAT_VERSION` (1). A run folder holds:
   - ``actor_params`` ``(N_a,)`` and ``actor_layers`` ``(L,)`` int: the actor;
   - ``model_params`` ``(M, N_w)``: the ensemble's members, best first, and
     ``model_layers``;
+  - ``actor_output``, ``model_output`` (0-d strings, optional: ``"arctan"``
+    where absent): the output neurons' transfer, ``"arctan"`` or ``"clip"``
+    (:data:`robotom.controller.OUTPUTS`);
   - ``trace`` ``(G,)``: the best model's distance on the bank divided by the
     bank's size after every round (the observer's metric, cm);
     ``trace_random``: the same for random light placement (may be empty);
@@ -56,7 +59,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
-from .controller import n_params
+from .controller import OUTPUTS, Layers, n_params, output_of
 from .errors import RobotomError
 from .exploitation import STRATEGIES
 from .io import atomic_write_bytes, atomic_write_json
@@ -181,6 +184,8 @@ def run_data_arrays(actor: Any, eea: Any, exploitation: Any, passive: Any = None
         "actor_layers": np.asarray(actor.layers),
         "model_params": np.asarray(eea.ensemble),
         "model_layers": np.asarray(eea.layers),
+        "actor_output": np.asarray(output_of(actor.layers)),
+        "model_output": np.asarray(output_of(eea.layers)),
         "trace": np.asarray(eea.trace),
         "trace_random": np.asarray(passive.trace) if passive is not None else np.zeros(0),
         "cycle_best": np.asarray(eea.cycle_best),
@@ -267,6 +272,16 @@ def _layers(arrays: Mapping[str, np.ndarray], key: str, path: Path) -> tuple[int
     return tuple(int(n) for n in a)
 
 
+def _output(arrays: Mapping[str, np.ndarray], key: str, path: Path) -> str:
+    """The output transfer kept under ``key`` (``"arctan"`` in a file written before it was kept)."""
+    if key not in arrays:
+        return "arctan"
+    a = arrays[key]
+    if a.ndim != 0 or a.dtype.kind != "U" or str(a) not in OUTPUTS:
+        raise _bad(path, f"'{key}' must be one of {', '.join(OUTPUTS)}")
+    return str(a)
+
+
 def _float_array(arrays: Mapping[str, np.ndarray], key: str, ndim: int, path: Path) -> np.ndarray:
     a = arrays[key]
     if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)) or a.ndim != ndim:
@@ -345,8 +360,8 @@ def load_run(run_dir: str | Path) -> RunData:
     arrays = _read_npz(run_dir)
     npz = run_dir / "data.npz"
 
-    actor_layers = _layers(arrays, "actor_layers", npz)
-    model_layers = _layers(arrays, "model_layers", npz)
+    actor_layers = Layers(_layers(arrays, "actor_layers", npz), _output(arrays, "actor_output", npz))
+    model_layers = Layers(_layers(arrays, "model_layers", npz), _output(arrays, "model_output", npz))
     actor = _float_array(arrays, "actor_params", 1, npz)
     if actor.size != n_params(actor_layers):
         raise _bad(npz, f"'actor_params' has {actor.size} numbers, layers {list(actor_layers)} need {n_params(actor_layers)}")

@@ -32,6 +32,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -69,11 +70,19 @@ class Tracks:
         return int((~np.isnan(self.tracks[..., 0])).sum())
 
 
+#: a number as a CSV file writes one: ASCII digits, an optional point and exponent (Python's
+#: ``float`` also reads ``1_000`` and digits of other scripts, which no recorder writes)
+_DECIMAL = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
+_NONFINITE = re.compile(r"[+-]?(?:inf|infinity|nan)", re.ASCII | re.IGNORECASE)
+
+
 def _number(text: str, name: str, where: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise RobotomError(f"{where}: {name} {text.strip()!r} is not a number") from None
+    s = text.strip()
+    if _NONFINITE.fullmatch(s):
+        raise RobotomError(f"{where}: {name} must be finite (got {s!r})")
+    if not _DECIMAL.fullmatch(s):
+        raise RobotomError(f"{where}: {name} {s!r} is not a number")
+    v = float(s)
     if not math.isfinite(v):
         raise RobotomError(f"{where}: {name} must be finite (got {text.strip()!r})")
     return v
