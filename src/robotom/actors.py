@@ -121,8 +121,9 @@ def identity(actor: Any) -> dict[str, Any]:
     ``MODULE:NAME()`` by their name and the source file that defines them, so that editing that
     file is another actor too. (Code the file imports from elsewhere is not covered.)"""
     if isinstance(actor, Controller):
-        digest = hashlib.sha256(repr(actor.layers).encode() + np.ascontiguousarray(actor.params, dtype=np.float64).tobytes())
-        return {"kind": "network", "world": actor.world, "layers": repr(actor.layers), "sha256": digest.hexdigest()}
+        layers = repr(actor.layers)  # the output transfer too (controller.Layers)
+        digest = hashlib.sha256(layers.encode() + np.ascontiguousarray(actor.params, dtype=np.float64).tobytes())
+        return {"kind": "network", "world": actor.world, "layers": layers, "sha256": digest.hexdigest()}
     if isinstance(actor, CallableActor):
         return {"kind": "callable", "name": actor.name, "source_sha256": _source_digest(actor.fn)}
     if isinstance(actor, ActorFactory):

@@ -84,7 +84,7 @@ def _number(text: str, name: str, where: str) -> float:
         raise RobotomError(f"{where}: {name} {s!r} is not a number")
     v = float(s)
     if not math.isfinite(v):
-        raise RobotomError(f"{where}: {name} must be finite (got {text.strip()!r})")
+        raise RobotomError(f"{where}: {name} must be finite (got {s!r})")
     return v
 
 
