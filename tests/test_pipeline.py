@@ -74,6 +74,19 @@ def test_predictability_tells_how_long_a_network_actor_can_be_predicted_at_all(l
     assert far["share_parting"] == 1 and 0 < far["median_seconds"] < world.steps * world.dt
     assert len(far["seconds_per_light"]) == 5
     assert pipeline.predictability(world, load_actor("robotom.braitenberg:epuck_seeker", world), scene) is None
+    # the actor with its weights changed a little: the held-out error such a model would have,
+    # growing with the change, and the path's error never below the approach's floor of 0
+    near = exact["near"]
+    assert [n["eps"] for n in near] == list(pipeline.NEAR_EPS)
+    held = [n["heldout"] for n in near]
+    assert held == sorted(held) and held[0] < 0.01 < held[-1]
+    assert all(n["approach"] >= 0 for n in near)
+    moved = actor.params * (1.0 + pipeline.NEAR_EPS[-1] * np.random.default_rng(20240521).choice([-1.0, 1.0], size=(4, actor.params.size)))
+    from robotom.prediction import prediction_error
+    from robotom.rollout import rollout
+
+    errors = prediction_error(rollout(world, moved, actor.layers, scene), rollout(world, actor.params[None], actor.layers, scene)[0]).mean(axis=-1)
+    assert held[-1] == pytest.approx(float(np.median(errors)))
 
 
 def test_a_report_gives_the_approach_error_and_exploitation_against_the_oracle():

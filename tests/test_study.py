@@ -10,7 +10,8 @@ from robotom.actors import load_actor
 from robotom.braitenberg import ACTORS
 from robotom.cli import main
 from robotom.config import scale_config
-from robotom.study import SEARCH_GAP, search_bound, search_summary
+from robotom.pipeline import NEAR_EPS
+from robotom.study import SEARCH_GAP, predictability_summary, predictability_table, search_bound, search_summary
 from robotom.worlds import make_world
 
 
@@ -150,6 +151,26 @@ def test_failed_runs_are_split_into_search_and_data_bound():
     assert search_summary(exact)["failed_search_bound"] is None and search_summary(exact)["failed"] == 1
     # rows of an older study have no bank fit at all
     assert search_summary([{"success": False}])["failed"] is None
+
+
+def test_failed_runs_are_told_from_actors_too_sensitive_to_predict():
+    def row(success, held, near_coarse, extent=40.0):
+        near = [{"eps": e, "heldout": near_coarse * e / NEAR_EPS[-1], "approach": 0.0} for e in NEAR_EPS]
+        return {"success": success, "heldout_best": held, "path_extent": extent, "success_ratio": 0.1,
+                "predictability": {"near": near}}
+
+    rows = [row(True, 0.3, 1.0), row(False, 9.0, 1.0), row(False, 5.0, 6.0), row(False, 4.5, 3.0)]
+    s = predictability_summary(rows)
+    # the actor 1e-2 off errs 6 cm on a 40 cm path in one run: over the 10 % criterion
+    assert s["near_fails"] == 1 and s["near_runs"] == 4
+    # of the three failed runs, two best models err more than the actor 1e-2 off; one does not
+    assert (s["failed_runs_near"], s["failed_worse_than_near"]) == (3, 2)
+    assert s["near_heldout_median"][f"{NEAR_EPS[-1]:g}"] == pytest.approx(2.0)
+    table = predictability_table([{"variant": "v", **s}])
+    assert "| v |" in table and "1 of 4" in table and "the actor 1e-2 off" in table
+    # actors that are not networks (no weights to change), and rows of an older study: nothing to say
+    assert predictability_summary([{"success": True, "predictability": None}]) == {}
+    assert predictability_summary([{"success": True}]) == {} and predictability_table([{"variant": "v"}]) == ""
 
 
 def test_study_reports_search_or_information(tmp_path):

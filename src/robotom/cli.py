@@ -231,6 +231,12 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
         when = f"median {pred['median_seconds']:.1f} s" if pred["median_seconds"] is not None else "most never"
         lines.append(f"actor predictability: a {pred['eps']:g} change of its weights moves its path {pred['gap_cm']:g} cm "
                      f"on {parting} of {n} held-out lights ({when}); no model can be asked to do better")
+        near = [n for n in pred.get("near", []) if n.get("heldout") is not None]
+        if near:
+            from .study import eps_label
+
+            lines.append("held-out error of the actor itself with every weight changed by "
+                         + ", ".join(f"{eps_label(n['eps'])}: {n['heldout']:.2f}" for n in near) + " cm")
     check = actor.get("reach_check")
     if isinstance(check, dict) and check.get("passed") is False:
         lines.append(f"warning: the actor passed its reach check in none of {actor.get('attempts')} attempts; "
@@ -430,7 +436,7 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @ITERATIONS
 @SCALE
 @click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary), OUT/study.md and each run in OUT/rows/; the same command after a kill, or with more --seeds, runs only the runs not done.")
-@click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: network, lag, delay, lag+delay, clip, clip+lag, clip+delay, clip+lag+delay, auto and auto+clip (the class chosen from the bank in each run).")
+@click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: any of run's --model (`robotom run --help`; auto and auto+clip choose the class from the bank in each run); a name not known is an error that lists them.")
 @HIDDEN
 @REFITS
 @observation_options
@@ -480,6 +486,13 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
                   "position the observer saw in the bank, and the failed runs whose best model is more than "
                   f"{st.SEARCH_GAP:g} times as far as the actor (the search missed a model the data allow):\n\n")
         table += st.search_table(summary)
+        near = st.predictability_table(summary)
+        if near:
+            eps = [st.eps_label(e) for e in st.NEAR_EPS]
+            table += ("\n\nHow predictable the actors are: the held-out error (cm) of the actor itself with every weight "
+                      f"changed by a relative {', '.join(eps[:-1])} and {eps[-1]} (a model that near the actor errs so much), "
+                      f"the runs in which even the actor {eps[-1]} off fails the success criterion, and the failed runs whose "
+                      "best model errs more than it:\n\n" + near)
         chosen = st.selection_table(summary)
         if chosen:
             table += "\n\nThe model class chosen from the bank (`--model auto`), and the share of those runs that succeeded:\n\n" + chosen

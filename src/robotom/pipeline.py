@@ -122,6 +122,8 @@ def heldout_errors(
 #: predictability: the relative change of the actor's weights, and the gap (cm) that counts as apart
 PREDICTABILITY_EPS = 1e-9
 PREDICTABILITY_GAP = 1.0
+#: predictability: the relative changes of the actor's weights whose held-out error is reported
+NEAR_EPS = (1e-6, 1e-4, 1e-2)
 
 
 def predictability(
@@ -136,11 +138,32 @@ def predictability(
     first to part counts) are ``gap`` cm apart, or None if they never are
     within the path. A model can be asked to match the actor only for about
     that long. None for an actor that is not a network (no weights to change).
+
+    A path can part from the actor's and come back, and a slightly wrong
+    model errs over the whole path, not from one moment: ``near`` gives,
+    for every relative change in :data:`NEAR_EPS`, the held-out error (cm;
+    ``heldout``, the mean distance over the path as a model's held-out
+    error, and ``approach``, over the actor's approach to the light) of the
+    actor with every weight changed so, the median over the four sign
+    patterns. That is the error of a model that is the actor but for that
+    change: a model whose held-out error is far above the ``near`` error of
+    a small change is a poor model; an actor whose ``near`` error at 1e-4
+    is already centimetres asks for weights more exact than any search
+    from a camera's track can be expected to give (README, "Search or
+    information").
     """
     if not isinstance(actor, Controller):
         return None
     signs = np.random.default_rng(20240521).choice([-1.0, 1.0], size=(4, actor.params.size))  # fixed, not the run's
     base = rollout(world, actor.params[None], actor.layers, scene)[0]
+    near = []
+    for e in NEAR_EPS:
+        moved = rollout(world, actor.params[None] * (1.0 + e * signs), actor.layers, scene)
+        with np.errstate(invalid="ignore"):  # a blow-up is NaN, and NaN counts as the largest error
+            held = np.nan_to_num(prediction_error(moved, base).mean(axis=-1), nan=np.inf)
+            near_light = np.nan_to_num(approach_error(moved, base, scene.lights).mean(axis=-1), nan=np.inf)
+        near.append({"eps": e, "heldout": _finite_or_none(np.median(held)),
+                     "approach": _finite_or_none(np.median(near_light))})
     other = rollout(world, actor.params[None] * (1.0 + eps * signs), actor.layers, scene)
     apart = np.linalg.norm(other[..., :2] - base[None, ..., :2], axis=-1).max(axis=0)  # (K, T+1)
     per: list[float | None] = []
@@ -155,7 +178,12 @@ def predictability(
         "seconds_per_light": per,
         "share_parting": float(np.isfinite(times).mean()),
         "median_seconds": median if np.isfinite(median) else None,
+        "near": near,
     }
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 def lives_in(world: World, config: RunConfig) -> dict[str, Any]:

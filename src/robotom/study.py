@@ -43,7 +43,7 @@ import numpy as np
 from .actors import Actor
 from .config import RunConfig, configure as configure_run, noisy_default
 from .io import atomic_write_json, to_json
-from .pipeline import actor_phase, exploit_phase, generators, observe
+from .pipeline import NEAR_EPS, actor_phase, exploit_phase, generators, observe
 from .progress import Progress
 from .worlds.base import World
 
@@ -111,6 +111,7 @@ def run_one(world: World, actor: Actor, seed: int, config: RunConfig, threshold:
         "path_extent": extent,
         "best_ratio": best_ratio,
         "success": bool(best_ratio <= threshold),
+        "success_ratio": threshold,
         "exploit_straight_line": sle,
         "exploit_single": float(ex.errors["tom_single"].mean()),
         "exploit_ensemble": float(ex.errors["tom_ensemble"].mean()),
@@ -237,6 +238,7 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 ),
                 "confidence_spearman_median": _median([r["confidence_spearman"] for r in rs]),
                 **search_summary(rs),
+                **predictability_summary(rs),
                 **selection_summary(rs),
             }
         )
@@ -312,6 +314,66 @@ def search_table(summary: list[dict[str, Any]]) -> str:
             f"{f(s.get('search_gap_median'))} | {f(s.get('failed'))} | {f(s.get('failed_search_bound'))} | "
             f"{f(s.get('failed_data_bound'))} |"
         )
+    return "\n".join(lines)
+
+
+def _near(row: dict[str, Any], eps: float) -> float | None:
+    """A row's held-out error (cm) of the actor with every weight changed by a relative ``eps``
+    (``report.json``'s ``actor.predictability.near``); None where the row does not say (an
+    actor that is not a network, or a row of an older study)."""
+    for n in (row.get("predictability") or {}).get("near", []):
+        if n.get("eps") == eps:
+            return n.get("heldout")
+    return None
+
+
+def predictability_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per variant: the median held-out error of the actor with its weights changed by each relative
+    change of :data:`robotom.pipeline.NEAR_EPS`; the runs in which even the actor changed by the
+    largest of them fails the success criterion (the actor is too sensitive for a model within
+    that much of its weights to predict its whole path); and the failed runs whose best model errs
+    more than that changed actor (the model is not within that much of the actor). Empty where no
+    row says (actors that are not networks)."""
+    if not any(_near(r, NEAR_EPS[-1]) is not None for r in rows):
+        return {}
+    coarse = NEAR_EPS[-1]
+    has = [r for r in rows if _near(r, coarse) is not None]
+    failed = [r for r in has if not r["success"]]
+    return {
+        "near_heldout_median": {f"{e:g}": _median([_near(r, e) for r in has]) for e in NEAR_EPS},
+        "near_heldout_worst": {f"{e:g}": max(_near(r, e) for r in has) for e in NEAR_EPS},
+        "near_runs": len(has),
+        "near_fails": sum(_near(r, coarse) > r["path_extent"] * r["success_ratio"] for r in has),
+        "failed_runs_near": len(failed),
+        "failed_worse_than_near": sum(r["heldout_best"] > _near(r, coarse) for r in failed),
+    }
+
+
+def eps_label(eps: float) -> str:
+    """A relative change as the tables write it: 1e-4, not 0.0001."""
+    return f"{eps:.0e}".replace("e-0", "e-").replace("e+0", "e")
+
+
+def predictability_table(summary: list[dict[str, Any]]) -> str:
+    """Markdown: per variant whose actors are networks, how predictable the actors are
+    (:func:`predictability_summary`); "" where none is."""
+    rows = [s for s in summary if s.get("near_heldout_median")]
+    if not rows:
+        return ""
+    coarse = eps_label(NEAR_EPS[-1])
+    lines = [
+        "| strategy/metric/exploration | " + " | ".join(f"the actor {eps_label(e)} off: held-out, median (worst) cm" for e in NEAR_EPS)
+        + f" | runs where the actor {coarse} off fails | failed runs | of them, best model worse than the actor {coarse} off |",
+        "|" + "---|" * (len(NEAR_EPS) + 4),
+    ]
+
+    def cm(x: float | None) -> str:
+        return "-" if x is None else f"{x:.2f}"
+
+    for s in rows:
+        med = " | ".join(f"{cm(s['near_heldout_median'][f'{e:g}'])} ({cm(s['near_heldout_worst'][f'{e:g}'])})" for e in NEAR_EPS)
+        lines.append(f"| {s['variant']} | {med} | {s['near_fails']} of {s['near_runs']} | {s['failed_runs_near']} | "
+                     f"{s['failed_worse_than_near']} |")
     return "\n".join(lines)
 
 
