@@ -401,8 +401,8 @@ def test_the_models_hidden_layers_are_an_option(tmp_path):
 
 
 def test_the_noisy_default_is_the_worlds_own_for_networks_and_oe_warm_for_state(tmp_path):
-    """Without --strategy a camera's track gets oe-eiv in the cars and oe-warm in the e-puck (README
-    "Errors in variables"); a model with state (which errors in variables cannot fit) and a user's
+    """Without --strategy a camera's track gets oe-pf in the cars and oe-warm in the e-puck (README
+    "The particle smoother"); a model with state (which errors in variables cannot fit) and a user's
     world without a choice of its own get oe-warm; exact poses keep lm. A world whose strategy fits
     every class (oe) gets it for models with state too."""
     import dataclasses
@@ -420,7 +420,7 @@ def test_the_noisy_default_is_the_worlds_own_for_networks_and_oe_warm_for_state(
         return got["strategy"]
 
     noisy = ("--positions-only", "--position-noise", 0.5)
-    assert strategy("car", *noisy) == "oe-eiv" and strategy("car-trap", "--frame-interval", 0.2) == "oe-eiv"
+    assert strategy("car", *noisy) == "oe-pf" and strategy("car-trap", "--frame-interval", 0.2) == "oe-pf"
     assert strategy("car") == "lm"
     assert strategy("car", *noisy, "--model", "lag") == "oe-warm"
     assert strategy("epuck", *noisy) == "oe-warm"
@@ -440,13 +440,13 @@ def test_the_noisy_default_is_the_worlds_own_for_networks_and_oe_warm_for_state(
     register_world("my-car", Mine)
     register_world("broken", broken)
     try:
-        assert strategy("slow-car", *noisy) == "oe-eiv"  # inherited with the body
+        assert strategy("slow-car", *noisy) == "oe-pf"  # inherited with the body
         assert strategy("my-car", *noisy) == "oe"
         # the world's strategy is the default for the classes it serves: oe fits any class,
-        # oe-eiv only plain networks (Strategy.serves)
+        # oe-pf only plain networks (Strategy.serves)
         assert strategy("my-car", *noisy, "--model", "lag") == "oe"
         assert strategy("slow-car", *noisy, "--model", "delay") == "oe-warm"
-        assert "oe-eiv for car and car-trap and slow-car" in " ".join(invoke("run", "--help").output.split())
+        assert "oe-pf for car and car-trap and slow-car" in " ".join(invoke("run", "--help").output.split())
         assert json.loads(invoke("info", "--env", "my-car", "--json").output)["noisy_strategy"] == "oe"
     finally:
         WORLDS.pop("slow-car")

@@ -89,7 +89,7 @@ def observe_fn(actor):
 
 
 def test_registry_lists_the_builtins_and_the_users_strategy():
-    assert {"lm", "oe", "oe-warm", "oe-steps", "oe-eiv", "paper", "islands", "restarts", "cmaes", "hillclimb"} <= set(strategy_names())
+    assert {"lm", "oe", "oe-warm", "oe-steps", "oe-eiv", "oe-pf", "paper", "islands", "restarts", "cmaes", "hillclimb"} <= set(strategy_names())
     assert strategy_names()[0] == "lm"
     assert get_strategy("hillclimb") is STRATEGIES["hillclimb"]
     with pytest.raises(RobotomError, match="unknown strategy 'nope'"):

@@ -132,7 +132,7 @@ def test_a_study_compares_model_classes_side_by_side(tmp_path):
     )
     assert r.exit_code == 0, r.output
     data = json.loads((tmp_path / "study.json").read_text())
-    assert [s["variant"] for s in data["summary"]] == ["oe-eiv/position/eea", "oe-warm+lag/position/eea"]  # each class its own default
+    assert [s["variant"] for s in data["summary"]] == ["oe-pf/position/eea", "oe-warm+lag/position/eea"]  # each class its own default
     assert [row["model"] for row in data["rows"]] == ["network", "lag"]
 
 
@@ -188,7 +188,7 @@ def test_study_reports_search_or_information(tmp_path):
     assert s["failed"] == sum(not got["success"] for got in data["rows"])
     assert s["failed_search_bound"] + s["failed_data_bound"] == s["failed"]
     md = (tmp_path / "study.md").read_text()
-    assert "Search or information" in md and "| oe-eiv/position/eea | " in md.split("Search or information")[1]
+    assert "Search or information" in md and "| oe-pf/position/eea | " in md.split("Search or information")[1]
 
 
 from robotom.study import run_one as _RUN_ONE  # noqa: E402  (the unwrapped one, whatever a test patched in)

@@ -165,7 +165,8 @@ def test_fit_recovers_an_actor_from_noisy_positions_only_tracks(tmp_path, learne
 @pytest.mark.slow
 def test_fit_recovers_a_car_from_a_sparse_noisy_track_of_uneven_lengths(tmp_path, learned_actor):
     """A learned trap car, positions only with 0.5 cm noise, reported every other step and cut to
-    uneven lengths, fitted with the car's own default (errors in variables, ``oe-eiv``): the model
+    uneven lengths, fitted with the car's own default (``oe-pf``; the tracker's accuracy not given,
+    its warm fits start as ``oe-eiv``'s, errors in variables from the track's steps): the model
     predicts the actor's approach to lights it never saw to a fraction of the straight line's."""
     from robotom.prediction import approach_error, mean_step_length, straight_line
 
@@ -182,7 +183,8 @@ def test_fit_recovers_a_car_from_a_sparse_noisy_track_of_uneven_lengths(tmp_path
                                   "--out", str(tmp_path / "fit")], catch_exceptions=False)
     assert r.exit_code == 0, r.output
     report = json.loads((tmp_path / "fit" / "report.json").read_text())
-    assert report["config"]["observer"]["strategy"] == "oe-eiv" and "observer: oe-eiv" in r.stderr
+    assert report["config"]["observer"]["strategy"] == "oe-pf" and "observer: oe-pf" in r.stderr
+    assert report["config"]["observer"]["track_noise"] is None
     model = Controller.load(tmp_path / "fit" / "models" / "best.json", world)
     held = decode(world, random_placements(world, 20, np.random.default_rng(99)))
     truth = observe_actor(world, actor, held)
@@ -190,3 +192,16 @@ def test_fit_recovers_a_car_from_a_sparse_noisy_track_of_uneven_lengths(tmp_path
     err = approach_error(guess, truth, held.lights)
     line = approach_error(straight_line(held, world.steps, mean_step_length(truth)), truth, held.lights)
     assert np.median(err) < 0.1 * np.median(line)
+
+
+def test_fit_takes_the_trackers_accuracy_for_the_particle_smoother(tmp_path):
+    rows = "".join(f"{k},{i / 10:g},{i},{k},30,{k}\n" for k in range(3) for i in range(6))
+    p = _write(tmp_path, f"{HEADER}\n{rows}")
+    r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(p), "--scale", "smoke", "--strategy", "oe-pf",
+                                  "--track-noise", "0.4", "--out", str(tmp_path / "out")])
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["config"]["observer"]["strategy"] == "oe-pf" and report["config"]["observer"]["track_noise"] == 0.4
+    r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(p), "--track-noise", "0", "--out", str(tmp_path / "o2")])
+    assert r.exit_code == 2 and "--track-noise" in r.stderr and "Traceback" not in r.output
+    assert not (tmp_path / "o2").exists()

@@ -454,7 +454,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     config = _configure(scale, env, world, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, refits=refits)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration], model or [obs.model])
-    if not strategy and not config.observation.exact:  # each class its own default (oe-eiv fits only networks)
+    if not strategy and not config.observation.exact:  # each class its own default (oe-pf fits only networks)
         variant_list = st.default_strategies(variant_list, world)
     # checked and locked before any work; whatever the actor writes goes to standard error, the table to standard output
     with Output(out, "study") if out is not None else contextlib.nullcontext() as place, _actor_output_to_stderr() as stdout:
@@ -520,7 +520,9 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
 @MODEL
 @HIDDEN
 @REFITS
-def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None) -> None:
+@click.option("--track-noise", type=click.FloatRange(min=0, min_open=True), default=None, metavar="CM",
+              help="The tracker's accuracy (cm on x and y): with it --strategy oe-pf reconstructs a car's poses by particles (README: The particle smoother).")
+def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, track_noise: float | None) -> None:
     """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""
     from . import pipeline
     from .outdir import Output
@@ -535,7 +537,8 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
 
     # recorded tracks are never exact poses: the world's noisy default unless another strategy is named
     observation = {"positions_only": None if recorded.headings else True}
-    config = _configure(scale, env, world, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits)
+    config = _configure(scale, env, world, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits,
+                        track_noise=track_noise)
     with Output(out) as place:  # checked and locked before any work
         _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(

@@ -130,8 +130,8 @@ NOISY_DEFAULT_STRATEGY = "oe-warm"
 
 def noisy_default(world: Any = None, model: str | None = None) -> str:
     """The default strategy for an observation that is not exact: the world's own
-    ``noisy_strategy`` (``oe-eiv`` for the cars, ``oe-warm`` for the e-puck) for the model
-    classes that strategy serves (:meth:`robotom.strategies.Strategy.serves`: ``oe-eiv`` fits
+    ``noisy_strategy`` (``oe-pf`` for the cars, ``oe-warm`` for the e-puck) for the model
+    classes that strategy serves (:meth:`robotom.strategies.Strategy.serves`: ``oe-pf`` fits
     only plain networks by errors in variables), and otherwise, or when no world is given,
     :data:`NOISY_DEFAULT_STRATEGY` (models with state, ``--model auto``)."""
     if world is not None:

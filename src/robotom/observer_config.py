@@ -72,6 +72,10 @@ class ObserverConfig:
     #: clipped at the motors' limits: ``network`` -> ``clip``, ``lag`` -> ``clip+lag``) to the final
     #: bank too, and keep it by the same rule (:mod:`robotom.selection`; ``--model auto+clip``)
     select_clipped: bool = False
+    #: the tracking noise (cm, on x and y) that ``oe-pf``'s particle smoother assumes
+    #: (:mod:`robotom.particles`); None: the run's simulated tracking noise where it has one
+    #: (:func:`robotom.pipeline.knowing_its_tracker`), else unknown (``oe-pf`` is then ``oe-eiv``)
+    track_noise: float | None = None
 
     def __post_init__(self) -> None:
         strategy = get_strategy(self.strategy)  # an unknown name fails here
@@ -86,6 +90,8 @@ class ObserverConfig:
             raise RobotomError(f"the model classes to select among ({', '.join(self.select_models)}) must include the EEA's, {self.model!r}")
         if self.select_clipped and model_output(self.model) == "clip":
             raise RobotomError(f"the clipped twin of {self.model!r} is itself: select_clipped needs an arctan class")
+        if self.track_noise is not None and not (isinstance(self.track_noise, (int, float)) and 0 < self.track_noise < float("inf")):
+            raise RobotomError(f"track_noise must be a positive number of cm, or None (got {self.track_noise!r})")
         if self.refits < 0:
             raise RobotomError("refits must be at least 0")
         if self.exploration not in EXPLORATIONS:

@@ -41,6 +41,7 @@ Both are chains of the public phase functions, which ``robotom study`` and
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -279,11 +280,22 @@ def observer_phase(
     if progress is not None:
         chain.append(ProgressHook(progress))
     chain.extend(hooks)
+    config = knowing_its_tracker(config)
     see = tracker(world, config, tracker_rng)
     act = actor_runner(world, actor, config, motor_rng)
     result = Observer(world, config.observer).run(lambda s: see(s, act(s)), rng, chain)
     result = choose_class(world, config, result, selection_rng, progress)
     return result, heldout_errors(world, result, *heldout, exact=config.observation.exact)
+
+
+def knowing_its_tracker(config: RunConfig) -> RunConfig:
+    """``config`` whose observer assumes the tracking noise the run simulates
+    (``observer.track_noise``, where not set and the observation has position noise): a
+    tracker's accuracy is known to whoever uses it, as a Kalman filter's measurement noise is."""
+    noise = config.observation.position_noise
+    if config.observer.track_noise is not None or not noise > 0:
+        return config
+    return dataclasses.replace(config, observer=dataclasses.replace(config.observer, track_noise=float(noise)))
 
 
 def choose_class(

@@ -14,7 +14,8 @@ they would a world::
 Built in: ``lm`` (the default), ``oe`` (output error), ``oe-warm`` (output error with warm
 starts from the smoothed track), ``oe-steps`` (the same, with headings from
 the track's steps), ``oe-eiv`` (``oe-steps`` whose warm models are fitted by
-errors in variables, :mod:`robotom.eiv`), ``paper``, ``islands``, ``restarts``, ``cmaes``.
+errors in variables, :mod:`robotom.eiv`), ``oe-pf`` (``oe-eiv`` started from the poses of
+a particle smoother over the car's kinematics, :mod:`robotom.particles`), ``paper``, ``islands``, ``restarts``, ``cmaes``.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from .cmaes import CMAConfig, CMAStrategy
 from .islands import IslandsStrategy
 from .lm import LMStrategy
 from .oe import OEStrategy
-from .oe_warm import OEEIVStrategy, OEStepsStrategy, OEWarmStrategy
+from .oe_warm import OEEIVStrategy, OEPFStrategy, OEStepsStrategy, OEWarmStrategy
 from .paper import PaperStrategy
 from .restarts import RestartsStrategy
 
@@ -60,13 +61,14 @@ def strategy_names() -> tuple[str, ...]:
     return tuple(STRATEGIES)
 
 
-for _s in (LMStrategy(), OEStrategy(), OEWarmStrategy(), OEStepsStrategy(), OEEIVStrategy(), RestartsStrategy(),
+for _s in (LMStrategy(), OEStrategy(), OEWarmStrategy(), OEStepsStrategy(), OEEIVStrategy(), OEPFStrategy(), RestartsStrategy(),
            IslandsStrategy(),
            PaperStrategy(), CMAStrategy()):
     register_strategy(_s)
 
 __all__ = [
     "DEFAULT_STRATEGY",
+    "OEPFStrategy",
     "ROBUST_ES",
     "STRATEGIES",
     "Bank",

@@ -41,6 +41,8 @@ phase's fit from them (:func:`carried_poses`, :data:`CARRIED_STAGES`).
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -49,8 +51,9 @@ import numpy as np
 from .. import eiv
 from ..errors import RobotomError
 from ..lm import lm_iterate
+from ..particles import particle_track
 from ..smoothing import HALF_WINDOW, STEP_HALF_WINDOW, smooth_track, step_headings
-from ..worlds.base import Scene
+from ..worlds.base import Kinematics, Scene
 from .base import Bank, Problem
 from .lm import LMIsland, onestep_jacobian_fn, onestep_residual_fn, random_starts
 from .oe import OEIsland, OEStrategy, racers
@@ -143,7 +146,7 @@ class OEWarmStrategy(OEStrategy):
         copy of them in it (no randomness inside)."""
         sizes = [s.warm.shape[0] for s in islands]  # (every island of this strategy is an OEWarmIsland)
         params, damping = np.concatenate([s.warm for s in islands]), np.concatenate([s.warm_damping for s in islands])
-        smoothed = self.warm_track(bank) if budget > 0 and params.shape[0] else None
+        smoothed = self.warm_track(bank, problem) if budget > 0 and params.shape[0] else None
         cuts = np.cumsum([0, *sizes])
         fitted = None
         if smoothed is not None:
@@ -167,7 +170,7 @@ class OEWarmStrategy(OEStrategy):
                              warm=w, warm_damping=d, warm_poses=wp, warm_scene=ws)
                 for o, w, d, wp, ws in zip(out, warm, warm_d, warm_p, warm_s)]
 
-    def warm_track(self, bank: Bank) -> np.ndarray | None:
+    def warm_track(self, bank: Bank, problem: Problem) -> np.ndarray | None:
         """The poses the warm models fit one step at a time (:func:`smoothable`)."""
         return smoothable(bank.traj)
 
@@ -201,7 +204,7 @@ class OEStepsStrategy(OEWarmStrategy):
     name = "oe-steps"
     description = "oe-warm with warm fits on headings from the track's steps, kept continuous from the start"
 
-    def warm_track(self, bank: Bank) -> np.ndarray | None:
+    def warm_track(self, bank: Bank, problem: Problem) -> np.ndarray | None:
         smoothed = smoothable(bank.traj, STEP_HALF_WINDOW)
         return None if smoothed is None else step_headings(smoothed, bank.scene.starts[:, 2])
 
@@ -254,3 +257,39 @@ class OEEIVStrategy(OEStepsStrategy):
                 fitted[group], start[group], _ = eiv.eiv_fit(problem.world, problem.layers, bank.scene, params[group],
                                                              bank.traj, start[group], stages)
         return fitted, damping, start
+
+
+#: reconstructions already made, by trajectory (:func:`particle_poses`); the oldest go first
+_PARTICLE_CACHE: OrderedDict[bytes, np.ndarray] = OrderedDict()
+PARTICLE_CACHE_SIZE = 4096
+
+
+def particle_poses(track: np.ndarray, starts: np.ndarray, kin: Kinematics, noise: float) -> np.ndarray:
+    """:func:`robotom.particles.particle_track`'s poses for every trajectory of ``track``, each made
+    once: the reconstruction is a function of the trajectory and the tracking ``noise`` alone, and
+    a bank grows by one trajectory a phase."""
+    out = np.empty_like(track)
+    for k in range(track.shape[0]):
+        key = hashlib.blake2b(np.concatenate([np.nan_to_num(track[k], nan=1e300).ravel(), starts[k],
+                                              [kin.max_step, kin.max_turn, noise]]).astype("<f8").tobytes(),
+                              digest_size=16).digest()
+        if key not in _PARTICLE_CACHE:
+            _PARTICLE_CACHE[key] = particle_track(track[k:k + 1], starts[k:k + 1], kin, noise)[0]
+            while len(_PARTICLE_CACHE) > PARTICLE_CACHE_SIZE:
+                _PARTICLE_CACHE.popitem(last=False)
+        out[k] = _PARTICLE_CACHE[key]
+    return out
+
+
+class OEPFStrategy(OEEIVStrategy):
+    name = "oe-pf"
+    description = "oe-eiv with its warm fits started from a particle smoother's poses (the car's kinematics)"
+
+    def warm_track(self, bank: Bank, problem: Problem) -> np.ndarray | None:
+        """The poses of :mod:`robotom.particles` for a body with the car's kinematics, at every
+        step (reported frames or not), under the tracking noise ``problem.config.track_noise``;
+        ``oe-steps``' reconstruction for any other body, or where the noise is not known."""
+        kin = problem.world.kinematics()
+        if kin is None or problem.config.track_noise is None:
+            return super().warm_track(bank, problem)
+        return particle_poses(np.asarray(bank.traj, dtype=np.float64), bank.scene.starts, kin, problem.config.track_noise)

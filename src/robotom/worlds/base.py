@@ -127,6 +127,16 @@ def light_sensor_reading(
 
 
 @dataclass(frozen=True)
+class Kinematics:
+    """A body that moves at most ``max_step`` cm a step along its heading, forwards or
+    backwards, and turns by at most ``max_turn`` rad for every cm it moves (the car): what
+    :mod:`robotom.particles` reconstructs its poses from a track with."""
+
+    max_step: float
+    max_turn: float
+
+
+@dataclass(frozen=True)
 class World:
     """Base class of every world; subclasses are frozen config dataclasses.
 
@@ -178,6 +188,11 @@ class World:
     def move(self, poses: np.ndarray, outputs: np.ndarray) -> np.ndarray:
         """Next poses after one step of ``dt`` under motor outputs in [-1, 1]."""
         raise NotImplementedError
+
+    def kinematics(self) -> Kinematics | None:
+        """The body's :class:`Kinematics` where it moves as the car does, else None (no particle
+        reconstruction of its track, :mod:`robotom.particles`)."""
+        return None
 
     # -- the fast path ----------------------------------------------------
     def body_params(self) -> np.ndarray:

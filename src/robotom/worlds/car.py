@@ -46,7 +46,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..kernels import CAR_BODY
-from .base import SensorConfig, World, advance
+from .base import Kinematics, SensorConfig, World, advance
 
 
 @dataclass(frozen=True)
@@ -56,8 +56,9 @@ class CarWorld(World):
     name: ClassVar[str] = "car"
     output_names: ClassVar[tuple[str, ...]] = ("speed", "steering")
     kernel_body: ClassVar[int | None] = CAR_BODY
-    #: on a camera's track errors in variables identify both cars best (README "Errors in variables")
-    noisy_strategy: ClassVar[str] = "oe-eiv"
+    #: on a camera's track errors in variables started from the particle smoother's poses identify
+    #: both cars best (README "The particle smoother")
+    noisy_strategy: ClassVar[str] = "oe-pf"
 
     steps: int = 60
     light_distance: float = 50.0
@@ -72,6 +73,10 @@ class CarWorld(World):
         steer = self.max_steering * outputs[..., 1]  # rad, + turns left
         # Section 4: d_alpha = 100 |speed[m/s]| steer dt^2 = |v[cm/s]| steer dt^2
         return advance(poses, v, np.abs(v) * steer * self.dt * self.dt, self.dt)
+
+    def kinematics(self) -> Kinematics:
+        # a step of |v| dt <= max_speed dt cm turns |v| steer dt^2 rad: steer dt <= max_steering dt per cm
+        return Kinematics(max_step=self.max_speed * self.dt, max_turn=self.max_steering * self.dt)
 
     def body_params(self) -> np.ndarray:
         return np.array([self.dt, self.max_speed, self.max_steering], dtype=np.float64)
