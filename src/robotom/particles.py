@@ -83,10 +83,16 @@ LIMIT_SLACK = 1.0
 SALT = 20261222
 
 
-def _generator(track: np.ndarray, start: np.ndarray) -> np.random.Generator:
-    """A generator seeded by a trajectory ``(T + 1, 3)`` and its start ``(3,)`` (NaN included)."""
+def trajectory_digest(track: np.ndarray, start: np.ndarray) -> bytes:
+    """16 bytes that name a trajectory ``(T + 1, 3)`` and its start ``(3,)`` (NaN included): the
+    particles' seed, and a key for a reconstruction already made."""
     key = np.concatenate([np.nan_to_num(track, nan=1e300).ravel(), start]).astype("<f8").tobytes()
-    words = np.frombuffer(hashlib.blake2b(key, digest_size=16).digest(), dtype="<u4")
+    return hashlib.blake2b(key, digest_size=16).digest()
+
+
+def _generator(track: np.ndarray, start: np.ndarray) -> np.random.Generator:
+    """A generator seeded by a trajectory ``(T + 1, 3)`` and its start ``(3,)`` (:func:`trajectory_digest`)."""
+    words = np.frombuffer(trajectory_digest(track, start), dtype="<u4")
     return np.random.default_rng(np.random.SeedSequence(entropy=SALT, spawn_key=tuple(int(w) for w in words)))
 
 
@@ -108,7 +114,7 @@ def filter_track(
     parent = np.empty((t1, n), dtype=np.int64)
     parent[0] = np.arange(n)
     loglik = 0.0
-    grid = (np.arange(n) + 0.0) / n
+    grid = np.arange(n) / n
     for t in range(t1 - 1):
         u = rng.random(n)
         reverse = u < P_REVERSE

@@ -41,7 +41,6 @@ phase's fit from them (:func:`carried_poses`, :data:`CARRIED_STAGES`).
 
 from __future__ import annotations
 
-import hashlib
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Sequence
@@ -51,7 +50,7 @@ import numpy as np
 from .. import eiv
 from ..errors import RobotomError
 from ..lm import lm_iterate
-from ..particles import particle_track
+from ..particles import particle_track, trajectory_digest
 from ..smoothing import HALF_WINDOW, STEP_HALF_WINDOW, smooth_track, step_headings
 from ..worlds.base import Kinematics, Scene
 from .base import Bank, Problem
@@ -270,9 +269,7 @@ def particle_poses(track: np.ndarray, starts: np.ndarray, kin: Kinematics, noise
     a bank grows by one trajectory a phase."""
     out = np.empty_like(track)
     for k in range(track.shape[0]):
-        key = hashlib.blake2b(np.concatenate([np.nan_to_num(track[k], nan=1e300).ravel(), starts[k],
-                                              [kin.max_step, kin.max_turn, noise]]).astype("<f8").tobytes(),
-                              digest_size=16).digest()
+        key = trajectory_digest(track[k], starts[k]) + np.array([kin.max_step, kin.max_turn, noise], "<f8").tobytes()
         if key not in _PARTICLE_CACHE:
             _PARTICLE_CACHE[key] = particle_track(track[k:k + 1], starts[k:k + 1], kin, noise)[0]
             while len(_PARTICLE_CACHE) > PARTICLE_CACHE_SIZE:
