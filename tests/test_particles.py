@@ -83,6 +83,12 @@ def test_the_reconstruction_is_a_function_of_the_trajectory_alone():
     moved[1, 5, 0] += 0.01
     c = particle_track(moved, starts, world.kinematics(), 0.3)
     np.testing.assert_array_equal(c[[0, 2]], a[[0, 2]])
+    assert not np.array_equal(c[1], a[1])
+    # of its positions alone: a reported heading, which the particles do not use, draws nothing new
+    assert np.isnan(track[:, 1:, 2]).all()  # positions only: the start alone has a heading
+    told = track.copy()
+    told[:, 1:, 2] = truth[:, 1:, 2]
+    np.testing.assert_array_equal(particle_track(told, starts, world.kinematics(), 0.3), a)
 
 
 def test_unreported_frames_weigh_nothing():

@@ -120,6 +120,7 @@ def test_the_actor_itself_fits_the_track_at_the_trackers_noise():
     # reported positions is sigma * sqrt(pi / 2), about 0.63 cm.
     world, actor, config = _smoke(0.5)
     out = pipeline.observe(world, actor, 3, config)
+    assert out.report["config"]["observer"]["track_noise"] == 0.5  # what the observer assumed
     fit = out.report["bank_fit"]
     assert fit["oracle"]["mean"] == pytest.approx(0.5 * np.sqrt(np.pi / 2), rel=0.12)
     assert len(fit["oracle"]["per_trajectory"]) == len(out.eea.scene)
@@ -181,3 +182,5 @@ def test_run_prints_the_bank_fit(tmp_path):
     assert "the actor itself" in r.stderr and "search gap" in r.stderr
     report = json.loads((tmp_path / "r" / "report.json").read_text())
     assert set(report["bank_fit"]) >= {"tom_single", "tom_ensemble", "straight_line", "oracle", "search_gap"}
+    # what the observer assumed of its tracker (the noise the run simulates: oe-pf's particles use it)
+    assert report["config"]["observer"]["track_noise"] == 0.5

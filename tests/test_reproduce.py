@@ -303,3 +303,19 @@ def test_a_ray_address_ray_cannot_use_is_one_line_and_leaves_nothing(tmp_path, a
     assert "Traceback" not in r.stderr and f"--address {address}: Ray cannot connect there" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert os.listdir(tmp_path) == []  # neither the result nor an empty work folder beside it
+
+
+def test_a_noisy_reproduction_records_the_noise_its_observer_assumed_and_resumes(tmp_path):
+    # The observer assumes the tracking noise the runs simulate (oe-pf's particles use it): the
+    # reports say so, and the same command finds its finished runs its own, not another's.
+    from robotom.observation import ObservationConfig
+
+    seen = ObservationConfig(position_noise=0.5, positions_only=True)
+    out = tmp_path / "noisy"
+    rp.reproduce(out, ["car"], runs=1, scale="smoke", figures=False, observation=seen)
+    report = json.loads((out / "runs/car/run_00/report.json").read_text())
+    assert report["config"]["observer"]["track_noise"] == 0.5
+    assert report["config"]["observer"]["strategy"] == "oe-pf"
+    before = (out / "table3.json").read_bytes()
+    rp.reproduce(out, ["car"], runs=1, scale="smoke", figures=False, observation=seen)
+    assert (out / "table3.json").read_bytes() == before

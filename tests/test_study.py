@@ -267,6 +267,9 @@ def test_a_study_of_an_actor_changed_in_place_runs_again_instead_of_mixing(tmp_p
     assert _study(out, "--seeds", "2", "--actor", str(path)).exit_code == 0 and calls == [0, 1]
 
     module = tmp_path / "my_vehicle.py"
+    # no bytecode cache: it checks a source's mtime (to the second) and size, and the edit below
+    # keeps the size within the same second, so a cached module could be the old one
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)
     module.write_text("def drive(s):\n    return [0.5, s[0] - s[1]]\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     out = tmp_path / "out2"

@@ -47,19 +47,20 @@ command). Without it, ``oe-pf``
 starts from ``oe-steps``' reconstruction.
 
 The particles' random numbers come from a generator seeded by the
-trajectory's own numbers: the same trajectory gets the same poses in every
-phase, run and resumed run, whatever else is in the bank, and the result
-is a function of the track alone.
+trajectory's own reported positions and start (:mod:`robotom.seeding`):
+the same trajectory gets the same poses in every phase, run and resumed
+run, whatever else is in the bank, and the result is a function of the
+positions alone (a reported heading, which the particles do not use,
+changes nothing).
 """
 
 from __future__ import annotations
-
-import hashlib
 
 import numpy as np
 
 from .errors import RobotomError
 from .observation import seen_frames
+from .seeding import digest, keyed_generator
 from .worlds.base import Kinematics
 
 #: particles of each filter
@@ -84,16 +85,15 @@ SALT = 20261222
 
 
 def trajectory_digest(track: np.ndarray, start: np.ndarray) -> bytes:
-    """16 bytes that name a trajectory ``(T + 1, 3)`` and its start ``(3,)`` (NaN included): the
-    particles' seed, and a key for a reconstruction already made."""
-    key = np.concatenate([np.nan_to_num(track, nan=1e300).ravel(), start]).astype("<f8").tobytes()
-    return hashlib.blake2b(key, digest_size=16).digest()
+    """16 bytes that name a trajectory's reported positions ``(T + 1, 3)`` (its x and y, NaN
+    included; headings, which the particles do not use, are not part of it) and its start
+    ``(3,)``: the particles' seed, and a key for a reconstruction already made."""
+    return digest(np.asarray(track)[:, :2], start)
 
 
 def _generator(track: np.ndarray, start: np.ndarray) -> np.random.Generator:
     """A generator seeded by a trajectory ``(T + 1, 3)`` and its start ``(3,)`` (:func:`trajectory_digest`)."""
-    words = np.frombuffer(trajectory_digest(track, start), dtype="<u4")
-    return np.random.default_rng(np.random.SeedSequence(entropy=SALT, spawn_key=tuple(int(w) for w in words)))
+    return keyed_generator(SALT, trajectory_digest(track, start))
 
 
 def filter_track(

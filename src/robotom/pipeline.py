@@ -396,6 +396,7 @@ def run(
     With ``checkpoint``, EEA saves its state there after every cycle and
     resumes from it (:class:`robotom.checkpoint.Checkpoint`).
     """
+    config = knowing_its_tracker(config)  # the report says what the observer assumed
     gens = generators(seed)
     actor, actor_record = actor_phase(world, config, gens["actor"], progress)
     held = heldout_phase(world, actor, config, gens["heldout"])
@@ -426,6 +427,7 @@ def observe(
     checkpoint: str | Path | None = None,
 ) -> Outcome:
     """EEA against a given actor, with held-out prediction errors."""
+    config = knowing_its_tracker(config)  # the report says what the observer assumed
     gens = generators(seed)
     held = heldout_phase(world, actor, config, gens["heldout"])
     result, held_errors = observer_phase(

@@ -15,10 +15,9 @@ Worlds without trap sensors get their trap put far away.
 
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 
+from .seeding import digest, keyed_generator
 from .worlds.base import Scene, World
 
 
@@ -51,9 +50,7 @@ def scene_generator(base: list[int], scene: Scene, i: int) -> np.random.Generato
     """A generator for scene ``i`` alone: seeded by ``base`` (a run's draw) and the scene's
     light, trap and start, so the same scene gets the same numbers however it was reached
     (a run resumed from a checkpoint sees the same noise as one that was not stopped)."""
-    key = np.concatenate([scene.lights[i], scene.traps[i], scene.starts[i]]).astype("<f8").tobytes()
-    words = np.frombuffer(hashlib.blake2b(key, digest_size=16).digest(), dtype="<u4")
-    return np.random.default_rng(np.random.SeedSequence(entropy=base, spawn_key=tuple(int(w) for w in words)))
+    return keyed_generator(base, digest(scene.lights[i], scene.traps[i], scene.starts[i]))
 
 
 def ring_scene(world: World, light_angles: np.ndarray, trap_angles: np.ndarray | None = None) -> Scene:

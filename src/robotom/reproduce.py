@@ -93,7 +93,10 @@ def _config(task: Task, world: Any = None):
     world = make_world(task.env) if world is None else world
     config = configure(scale_config(task.scale, task.env), strategy_for(task.strategy, task.observation, world),
                        metric=task.metric)
-    return dataclasses.replace(config, observation=task.observation, embodiment=task.embodiment)
+    from .pipeline import knowing_its_tracker
+
+    # the tracking noise the observer assumes is part of what made the run (and of its report)
+    return knowing_its_tracker(dataclasses.replace(config, observation=task.observation, embodiment=task.embodiment))
 
 
 def check_finished(task: Task, where: str | Path | None = None) -> None:
