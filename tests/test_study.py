@@ -245,6 +245,39 @@ def test_more_seeds_reuse_the_seeds_done_and_another_configuration_reuses_none(t
     assert json.loads((out / "study.json").read_text())["threshold"] == 0.2
 
 
+def test_rows_kept_by_other_code_run_again(tmp_path, monkeypatch):
+    """A kept row belongs to the code that made it: after robotom's source changes (an upgrade, an
+    edit) the same command runs every seed again instead of mixing old rows into a new table."""
+    import robotom.provenance as prov
+
+    out = tmp_path / "out"
+    assert _study(out, "--seeds", "2", "--threshold", "0.3").exit_code == 0
+    made = json.loads((out / "study.json").read_text())["code"]
+    assert made == prov.code_digest() and len(made) == 32
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "2", "--threshold", "0.3").exit_code == 0 and calls == []  # the same code: reused
+    monkeypatch.setattr(prov, "code_digest", lambda: "0" * 32)
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "2", "--threshold", "0.3").exit_code == 0 and calls == [0, 1]
+
+
+def test_the_code_digest_follows_the_source(tmp_path, monkeypatch):
+    import robotom.provenance as prov
+
+    (tmp_path / "a.py").write_text("x = 1\n")
+    monkeypatch.setattr(prov, "PACKAGE", tmp_path)
+    prov.code_digest.cache_clear()
+    try:
+        first = prov.code_digest()
+        prov.code_digest.cache_clear()
+        assert prov.code_digest() == first  # the same source, the same digest
+        (tmp_path / "a.py").write_text("x = 2\n")
+        prov.code_digest.cache_clear()
+        assert prov.code_digest() != first
+    finally:
+        prov.code_digest.cache_clear()
+
+
 def test_a_study_of_an_actor_changed_in_place_runs_again_instead_of_mixing(tmp_path, monkeypatch):
     """A kept run belongs to the actor that made it, not to the actor's name: an actor file
     rewritten with other weights, or the module of a MODULE:NAME actor edited, makes every seed

@@ -449,6 +449,7 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
     from .io import atomic_write_json, atomic_write_text
     from .outdir import Output
     from .progress import TerminalProgress
+    from .provenance import code_digest
 
     world = _world(env)
     config = _configure(scale, env, world, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, refits=refits)
@@ -463,7 +464,8 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
         bar = TerminalProgress()
         # with --out, each finished run is kept in the work folder beside it: the same command resumes
         work = place.work_folder() if place is not None else None
-        made_of = {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict()}
+        made_of = {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(),
+                   "code": code_digest()}  # rows kept by other code are run again, not mixed in
         if actor is not None:  # what the actor is, not only its name: rows of an actor since changed are run again
             made_of["actor_identity"] = identity(actor)
         try:
