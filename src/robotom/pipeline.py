@@ -273,6 +273,7 @@ def observer_phase(
     The loop's hooks: held-out error per cycle, then the checkpoint (if
     ``checkpoint``), then progress, then any ``hooks`` given.
     """
+    config = knowing_its_tracker(config)  # first: the checkpoint's context says what the observer assumes
     chain: list[Hook] = [HeldoutHook(*heldout)]
     if checkpoint is not None:
         # how and where the actor lives, and which actor it is (a checkpoint of another is refused)
@@ -280,7 +281,6 @@ def observer_phase(
     if progress is not None:
         chain.append(ProgressHook(progress))
     chain.extend(hooks)
-    config = knowing_its_tracker(config)
     see = tracker(world, config, tracker_rng)
     act = actor_runner(world, actor, config, motor_rng)
     result = Observer(world, config.observer).run(lambda s: see(s, act(s)), rng, chain)
