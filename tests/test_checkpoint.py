@@ -103,3 +103,26 @@ def test_a_checkpoint_of_another_actor_is_refused(tmp_path):
     pipeline.observe(world, Controller("car", layers, w.copy()), 0, config, checkpoint=ckpt)  # the same weights resume
     with pytest.raises(RobotomError, match="another world, actor or configuration"):
         pipeline.observe(world, Controller("car", layers, w + 1e-12), 0, config, checkpoint=ckpt)
+
+
+def test_a_checkpoint_left_by_other_code_is_refused_not_resumed(tmp_path, monkeypatch):
+    """A run killed, robotom upgraded or edited, the same command again: the checkpoint's first
+    cycles were made by other code, so resuming from it would mix two observers into one run."""
+    from robotom import pipeline
+    from robotom.actors import load_actor
+    from robotom.config import scale_config
+    from robotom.errors import RobotomError
+    from robotom.provenance import code_digest
+    from robotom.worlds import make_world
+
+    world = make_world("car")
+    config = scale_config("smoke", "car")
+    actor = load_actor("robotom.braitenberg:car_seeker", world)
+    ckpt = tmp_path / "eea.ckpt.npz"
+    first = pipeline.observe(world, actor, 0, config, checkpoint=ckpt)
+    assert first.report["code"] == code_digest()
+    again = pipeline.observe(world, actor, 0, config, checkpoint=ckpt)  # the same code resumes
+    assert again.report["heldout"] == first.report["heldout"]
+    monkeypatch.setattr(pipeline, "code_digest", lambda: "0" * 32)
+    with pytest.raises(RobotomError, match="or by other robotom code; delete it to start afresh"):
+        pipeline.observe(world, actor, 0, config, checkpoint=ckpt)

@@ -123,6 +123,35 @@ def test_finished_runs_of_another_configuration_are_refused_not_mixed_in(smoke):
         rp.reproduce(out, ["car"], runs=1, scale="smoke", figures=False, embodiment=EmbodimentConfig(body=(("axle", 4.0),)))
 
 
+def test_finished_runs_made_by_other_code_are_refused_not_mixed_in(smoke, tmp_path):
+    """The same command after an upgrade or an edit of robotom: its finished runs are not this
+    code's results (each report.json records the code's digest), so they are not mixed into the
+    new table; a report from before reports carried a digest is refused too."""
+    import shutil
+
+    from robotom.provenance import code_digest
+
+    out, _ = smoke
+    report = out / "runs/car/run_01/report.json"
+    assert json.loads(report.read_text())["code"] == code_digest()
+    for code in ("0" * 32, None):
+        d = tmp_path / f"d{code is None}"
+        shutil.copytree(out, d)
+        mine = d / "runs/car/run_01/report.json"
+        data = json.loads(mine.read_text())
+        if code is None:
+            del data["code"]
+        else:
+            data["code"] = code
+        mine.write_text(json.dumps(data))
+        before = (d / "table3.json").read_bytes()
+        with pytest.raises(RobotomError, match=r"runs/car/run_01 was made by other robotom code \(an upgrade or an edit"):
+            rp.reproduce(d, ["car", "epuck"], runs=2, scale="smoke", figures=False)
+        assert (d / "table3.json").read_bytes() == before
+        assert not any(p.name.endswith("robotom-partial") for p in tmp_path.iterdir())  # no work begun
+    rp.reproduce(out, ["car", "epuck"], runs=2, scale="smoke", figures=False)  # the same code: resumed as it was
+
+
 def test_a_run_killed_part_way_resumes_to_the_same_result(tmp_path):
     cmd = [sys.executable, "-m", "robotom.cli", "reproduce", "--scale", "quick", "--strategy", "paper", "--runs", "1",
            "--envs", "car", "--workers", "1"]

@@ -103,7 +103,7 @@ def load(path: str | Path, observer: Observer, context: dict[str, Any] | None = 
         return None
     a, meta = loaded
     if meta.get("fingerprint") != fingerprint(observer, context):
-        raise RobotomError(f"checkpoint {path} was made with another world, actor or configuration; delete it to start afresh")
+        raise RobotomError(f"checkpoint {path} was made with another world, actor or configuration, or by other robotom code; delete it to start afresh")
     try:
         n = int(a["n_islands"])
         islands = []

@@ -65,6 +65,7 @@ from .prediction import APPROACH_RADIUS, approach_error, ensemble_mean, ensemble
 from .rollout import rollout
 from .worlds.base import Scene, World
 from .progress import Progress
+from .provenance import code_digest
 
 @dataclass(frozen=True)
 class Outcome:
@@ -276,8 +277,9 @@ def observer_phase(
     config = knowing_its_tracker(config)  # first: the checkpoint's context says what the observer assumes
     chain: list[Hook] = [HeldoutHook(*heldout)]
     if checkpoint is not None:
-        # how and where the actor lives, and which actor it is (a checkpoint of another is refused)
-        chain.append(Checkpoint(checkpoint, context={**config.to_dict(), "actor": identity(actor)}))
+        # how and where the actor lives, which actor it is, and the code that runs it (a checkpoint
+        # of another actor, or one left by other code, an upgrade or an edit, is refused)
+        chain.append(Checkpoint(checkpoint, context={**config.to_dict(), "actor": identity(actor), "code": code_digest()}))
     if progress is not None:
         chain.append(ProgressHook(progress))
     chain.extend(hooks)
@@ -372,12 +374,14 @@ def _seed_value(seed: int | np.random.SeedSequence) -> Any:
 
 
 def base_report(world: World, seed: int | np.random.SeedSequence, config: RunConfig, command: str) -> dict[str, Any]:
-    """What produced a report: command, world, seed, configuration, version."""
+    """What produced a report: command, world, seed, configuration, version, and the digest of the
+    code that ran (:func:`robotom.provenance.code_digest`)."""
     return {
         "command": command,
         "env": world.name,
         "seed": _seed_value(seed),
         "version": __version__,
+        "code": code_digest(),
         "world": world.describe(),
         "config": config.to_dict(),
     }

@@ -51,6 +51,7 @@ from .io import atomic_write_json, atomic_write_text, to_json
 from .embodiment import EmbodimentConfig
 from .observation import ObservationConfig
 from .progress import Progress
+from .provenance import code_digest
 from .worlds import make_world
 from .tables import (  # noqa: F401  (re-exported: the tables are part of what reproduce makes)
     PAPER_TABLE3,
@@ -100,11 +101,13 @@ def _config(task: Task, world: Any = None):
 
 
 def check_finished(task: Task, where: str | Path | None = None) -> None:
-    """Refuse a finished run in ``DIR`` that another configuration or seed made.
+    """Refuse a finished run in ``DIR`` that another configuration or seed, or other code, made.
 
     Resuming skips finished runs, so a run left by ``reproduce`` with
-    another ``--scale``, ``--strategy``, ``--metric`` or ``--seed`` would be
-    mixed into this table unnoticed.
+    another ``--scale``, ``--strategy``, ``--metric`` or ``--seed``, or by
+    another version of robotom (its ``report.json``'s ``code``,
+    :func:`robotom.provenance.code_digest`), would be mixed into this table
+    unnoticed.
     """
     report_path = task.run_dir / "report.json"
     if not report_path.exists():
@@ -119,14 +122,16 @@ def check_finished(task: Task, where: str | Path | None = None) -> None:
     except RobotomError:
         have = None
     seed = {"entropy": task.root_seed, "spawn_key": list(task.seed().spawn_key)}
+    name = f"runs/{task.env}/{task.run_dir.name}"
+    place = f"{where}/{name}" if where is not None else str(task.run_dir)
+    redo = f"use another --out, or delete {where if where is not None else 'it'} to redo" + (
+        f" (and {Path(task.out)})" if where is not None else "")
+    if have == want and report.get("seed") == seed and report.get("code") != code_digest():
+        # the same configuration and seed, other code: not the same result (a report made before
+        # reports carried the digest has none, and was made by other code too)
+        raise RobotomError(f"{place} was made by other robotom code (an upgrade or an edit since); {redo}")
     if have != want or report.get("seed") != seed:
-        name = f"runs/{task.env}/{task.run_dir.name}"
-        place = f"{where}/{name}" if where is not None else str(task.run_dir)
-        raise RobotomError(
-            f"{place} was made with another scale, strategy, metric, observation, actor or seed; "
-            f"use another --out, or delete {where if where is not None else 'it'} to redo"
-            + (f" (and {Path(task.out)})" if where is not None else "")
-        )
+        raise RobotomError(f"{place} was made with another scale, strategy, metric, observation, actor or seed; {redo}")
 
 
 def run_task(task: Task) -> dict[str, Any]:
