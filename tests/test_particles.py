@@ -142,3 +142,26 @@ def test_the_observer_assumes_the_tracking_noise_the_run_simulates():
     assert knowing_its_tracker(RunConfig()).observer.track_noise is None  # exact poses: nothing to assume
     told = RunConfig(observer=ObserverConfig(track_noise=0.2))
     assert knowing_its_tracker(observing(told, position_noise=0.5)).observer.track_noise == 0.2
+
+
+def test_a_trajectorys_reconstruction_is_made_once_per_body_and_noise(monkeypatch):
+    """``oe-pf`` reconstructs every trajectory of a growing bank in every phase: each is made once
+    and served again, but never served for another body or another tracking noise."""
+    from robotom.strategies import oe_warm
+    from robotom.worlds.base import Kinematics
+
+    world, truth, track = _filmed("car", 0, 2, 0.5)
+    starts = truth[:, 0]
+    kin = world.kinematics()
+    made = []
+    real = oe_warm.particle_track
+    monkeypatch.setattr(oe_warm, "particle_track", lambda *a: made.append(a[3]) or real(*a))
+    monkeypatch.setattr(oe_warm, "_PARTICLE_CACHE", type(oe_warm._PARTICLE_CACHE)())
+    first = oe_warm.particle_poses(track, starts, kin, 0.5)
+    np.testing.assert_array_equal(first, particle_track(track, starts, kin, 0.5))
+    assert len(made) == 2
+    np.testing.assert_array_equal(oe_warm.particle_poses(track, starts, kin, 0.5), first)  # served, not made
+    assert len(made) == 2
+    other_noise = oe_warm.particle_poses(track, starts, kin, 0.1)
+    other_body = oe_warm.particle_poses(track, starts, Kinematics(kin.max_step * 1.1, kin.max_turn), 0.5)
+    assert len(made) == 6 and not np.array_equal(other_noise, first) and not np.array_equal(other_body, first)

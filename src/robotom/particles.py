@@ -87,7 +87,7 @@ SALT = 20261222
 def trajectory_digest(track: np.ndarray, start: np.ndarray) -> bytes:
     """16 bytes that name a trajectory's reported positions ``(T + 1, 3)`` (its x and y, NaN
     included; headings, which the particles do not use, are not part of it) and its start
-    ``(3,)``: the particles' seed, and a key for a reconstruction already made."""
+    ``(3,)``: the particles' seed."""
     return digest(np.asarray(track)[:, :2], start)
 
 

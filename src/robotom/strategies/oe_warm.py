@@ -50,7 +50,8 @@ import numpy as np
 from .. import eiv
 from ..errors import RobotomError
 from ..lm import lm_iterate
-from ..particles import particle_track, trajectory_digest
+from ..particles import particle_track
+from ..seeding import digest
 from ..smoothing import HALF_WINDOW, STEP_HALF_WINDOW, smooth_track, step_headings
 from ..worlds.base import Kinematics, Scene
 from .base import Bank, Problem
@@ -269,7 +270,8 @@ def particle_poses(track: np.ndarray, starts: np.ndarray, kin: Kinematics, noise
     a bank grows by one trajectory a phase."""
     out = np.empty_like(track)
     for k in range(track.shape[0]):
-        key = trajectory_digest(track[k], starts[k]) + np.array([kin.max_step, kin.max_turn, noise], "<f8").tobytes()
+        # the particles' seed names the trajectory (its positions and start); the key adds the body and noise
+        key = digest(track[k, :, :2], starts[k], [kin.max_step, kin.max_turn, noise])
         if key not in _PARTICLE_CACHE:
             _PARTICLE_CACHE[key] = particle_track(track[k:k + 1], starts[k:k + 1], kin, noise)[0]
             while len(_PARTICLE_CACHE) > PARTICLE_CACHE_SIZE:
