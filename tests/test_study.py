@@ -245,6 +245,24 @@ def test_more_seeds_reuse_the_seeds_done_and_another_configuration_reuses_none(t
     assert json.loads((out / "study.json").read_text())["threshold"] == 0.2
 
 
+def test_another_block_of_seeds_runs_those_seeds_and_reuses_the_ones_done(tmp_path, monkeypatch):
+    """``--first-seed F --seeds N``: seeds F..F+N-1 (actors a choice was not made on), each seed
+    the run it is in any block, so a block that overlaps a study done reuses its rows."""
+    out = tmp_path / "out"
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "2").exit_code == 0 and calls == [0, 1]
+    first = {r["seed"]: r for r in json.loads((out / "study.json").read_text())["rows"]}
+    calls = _counting(monkeypatch)
+    r = _study(out, "--seeds", "2", "--first-seed", "1")
+    assert r.exit_code == 0 and calls == [2]  # seed 1 kept, seed 0 not part of this block
+    data = json.loads((out / "study.json").read_text())
+    assert [row["seed"] for row in data["rows"]] == [1, 2] and data["seeds"] == [1, 2]
+    assert data["rows"][0] == first[1]
+    assert "| car, seeds 1-2 |" in r.stdout and len(list((out / "rows").glob("*.json"))) == 2
+    calls = _counting(monkeypatch)
+    assert _study(out, "--seeds", "2", "--first-seed", "-1").exit_code == 2 and calls == []  # a clear usage error
+
+
 def test_rows_kept_by_other_code_run_again(tmp_path, monkeypatch):
     """A kept row belongs to the code that made it: after robotom's source changes (an upgrade, an
     edit) the same command runs every seed again instead of mixing old rows into a new table."""

@@ -424,7 +424,8 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 
 @main.command()
 @ENV
-@click.option("--seeds", type=click.IntRange(min=1, max=10000), default=20, show_default=True, help="Observer runs (seeds 0..N-1).")
+@click.option("--seeds", type=click.IntRange(min=1, max=10000), default=20, show_default=True, help="Observer runs (seeds FIRST..FIRST+N-1).")
+@click.option("--first-seed", type=click.IntRange(min=0, max=2**31 - 1), default=0, show_default=True, help="The first seed (FIRST): another block of seeds, for actors a choice was not made on.")
 @click.option("--strategy", default=None, callback=choices_of(strategy_names), help="Comma-separated strategies to compare. [default: that of run, for each --model class]")
 @click.option("--metric", default=None, callback=choices_of(metric_names), help="Comma-separated trajectory distances to compare.")
 @click.option("--exploration", default=None, callback=choices_of(exploration_names), help="Comma-separated: eea, random.")
@@ -442,7 +443,7 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @observation_options
 @actor_options
 @LIGHT_ANGLES
-def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, hidden, refits, observation, embodiment, light_angles) -> None:
+def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, hidden, refits, observation, embodiment, light_angles) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
     from .actors import identity, load_actor
@@ -464,12 +465,13 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
         bar = TerminalProgress()
         # with --out, each finished run is kept in the work folder beside it: the same command resumes
         work = place.work_folder() if place is not None else None
+        block = range(first_seed, first_seed + seeds)
         made_of = {"env": env, "actor": actor_spec, "scale": scale, "threshold": threshold, "config": config.to_dict(),
                    "code": code_digest()}  # rows kept by other code are run again, not mixed in
         if actor is not None:  # what the actor is, not only its name: rows of an actor since changed are run again
             made_of["actor_identity"] = identity(actor)
         try:
-            rows = st.study(world, list(range(seeds)), config, variant_list, actor, threshold, bar, work, made_of)
+            rows = st.study(world, list(block), config, variant_list, actor, threshold, bar, work, made_of)
         finally:
             bar.close()
         timings = st.timings(rows)  # seconds: not part of the (reproducible) result files
@@ -477,6 +479,8 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
         summary = st.summarise(rows)
         curves = st.by_trajectories(rows)
         label = env + (f" ({actor_spec})" if actor_spec else "")
+        if first_seed:  # another block than the usual 0..N-1: the table says which
+            label += f", seeds {block.start}-{block.stop - 1}"
         if config.embodiment.engine != "fast":
             from .tables import ENGINE_LABELS
 
@@ -504,8 +508,8 @@ def study(env: str, seeds: int, strategy, metric, exploration, actor_spec, actor
         click.echo(table, file=stdout)  # shown even if the disk then refuses the files
         click.echo("\n".join(f"{label}: {sec:.1f} s of observer per run" for label, sec in timings.items()), err=True)
         if work is not None:
-            st.keep_only(work, variant_list, range(seeds))  # the result holds this study's runs, and no others
-            atomic_write_json(work / "study.json", {**made_of, "summary": summary, "by_trajectories": curves, "paired_exploration": paired, "rows": rows})
+            st.keep_only(work, variant_list, block)  # the result holds this study's runs, and no others
+            atomic_write_json(work / "study.json", {**made_of, "seeds": [block.start, block.stop - 1], "summary": summary, "by_trajectories": curves, "paired_exploration": paired, "rows": rows})
             atomic_write_text(work / "study.md", table + "\n")
             atomic_write_json(work / "timings.json", timings)
             place.commit(work)
