@@ -205,3 +205,69 @@ def test_fit_takes_the_trackers_accuracy_for_the_particle_smoother(tmp_path):
     r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(p), "--track-noise", "0", "--out", str(tmp_path / "o2")])
     assert r.exit_code == 2 and "--track-noise" in r.stderr and "Traceback" not in r.output
     assert not (tmp_path / "o2").exists()
+
+
+def _straight(times, light=(30, 0)):
+    """Rows of one trajectory moving along x at 10 cm/s, at ``times`` (s)."""
+    return [f"0,{t:.6f},{10 * t:.6f},0,{light[0]},{light[1]}" for t in times]
+
+
+def test_a_jittering_clock_and_a_slower_camera_lose_no_frames(tmp_path):
+    """A camera at the world's rate whose timestamps jitter by milliseconds, and one at 7 frames a
+    second: the step nearest each frame is interpolated between the frames around it, so every
+    frame counts (a rule that took only frames on the grid kept 30 % of the jittered ones)."""
+    world = make_world("car")
+    jitter = np.random.default_rng(3).uniform(-0.002, 0.002, 40)
+    jitter[0] = 0.0
+    for times in (np.arange(40) * 0.1 + jitter, np.arange(28) / 7):
+        got = read_tracks(_write(tmp_path, HEADER + "\n" + "\n".join(_straight(times)) + "\n"), world)
+        # the step nearest each frame (the last frame's, past the grid's end, is its last step)
+        steps = np.unique(np.clip(np.rint(times / world.dt).astype(int), 0, got.steps))
+        assert got.unused == 0 and got.given == times.size
+        np.testing.assert_array_equal(np.flatnonzero(~np.isnan(got.tracks[0, :, 0])), steps)
+        np.testing.assert_allclose(got.tracks[0, steps, 0], steps * 1.0, atol=1e-4)  # 10 cm/s: 1 cm a step (rows of 6 decimals)
+
+
+def test_fit_says_which_frames_it_could_not_use_and_that_headings_are_not_fitted(tmp_path):
+    # frames 0.33 s apart off the grid (too far apart to interpolate), then one on a step
+    rows = _straight([0.0, 0.33, 0.66, 1.0]) + ["1" + r[1:] for r in _straight([0.0, 0.1, 0.2, 0.3, 0.4])]
+    p = _write(tmp_path, HEADER + "\n" + "\n".join(rows) + "\n")
+    got = read_tracks(p, make_world("car"))
+    assert (got.given, got.unused) == (9, 2) and np.isnan(got.tracks[0, [3, 7], 0]).all() and got.tracks[0, 10, 0] == 10.0
+    r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(p), "--scale", "smoke", "--out", str(tmp_path / "out")])
+    assert r.exit_code == 0, r.output
+    assert "note: 2 of the file's 9 frames are at no step of the world (0.1 s)" in r.stderr
+    tracks = json.loads((tmp_path / "out" / "report.json").read_text())["tracks"]
+    assert (tracks["frames_in_file"], tracks["frames_unused"], tracks["headings_used"]) == (9, 2, False)
+    # headings after the start: read, and said to be unused by a strategy that fits positions
+    head = _write(tmp_path, "trajectory,t,x,y,light_x,light_y,heading\n"
+                  + "".join(f"{k},{i / 10:g},{i},{k},30,{k},0.1\n" for k in range(3) for i in range(6)), "h.csv")
+    r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(head), "--scale", "smoke", "--out", str(tmp_path / "h")])
+    assert r.exit_code == 0, r.output
+    assert "fits positions, so the file's headings after each start are not used" in r.stderr
+    assert json.loads((tmp_path / "h" / "report.json").read_text())["tracks"]["headings_used"] is False
+    r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(head), "--scale", "smoke", "--strategy", "lm",
+                                  "--out", str(tmp_path / "h-lm")])
+    assert r.exit_code == 0, r.output
+    assert "headings after each start are not used" not in r.stderr and "frames are at no step" not in r.stderr
+    assert json.loads((tmp_path / "h-lm" / "report.json").read_text())["tracks"]["headings_used"] is True
+
+
+def test_one_long_recording_is_fitted_with_a_runs_budget(tmp_path):
+    """A file of one trajectory gets EEA's number of estimation phases (the scale's trajectories),
+    the later ones refitting the whole bank, not the budget of a run's first cycle alone (with
+    which the hand-written seeker's one track was fitted to 2.4 cm)."""
+    from robotom.actors import load_actor
+    from robotom.config import scale_config
+
+    world = make_world("car")
+    actor = load_actor("robotom.braitenberg:car_seeker", world)
+    scene = decode(world, random_placements(world, 1, np.random.default_rng(7)))
+    write_tracks(tmp_path / "one.csv", scene, observe_actor(world, actor, scene), world.dt)
+    r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(tmp_path / "one.csv"), "--out", str(tmp_path / "fit")],
+                           catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "fit" / "report.json").read_text())
+    history = report["history"]
+    assert len(history) == scale_config("quick", "car").observer.trajectories and {h["trajectories"] for h in history} == {1}
+    assert report["fit"]["tom_single"]["mean"] < 0.5 < report["fit"]["straight_line"]["mean"]

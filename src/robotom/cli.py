@@ -532,7 +532,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
     """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""
     from . import pipeline
     from .outdir import Output
-    from .tracks import read_tracks
+    from .tracks import MAX_GAP_STEPS, read_tracks
 
     world = _world(env)
     recorded = read_tracks(tracks_file, world)  # checked before any work
@@ -545,6 +545,13 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
     observation = {"positions_only": None if recorded.headings else True}
     config = _configure(scale, env, world, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits,
                         track_noise=track_noise)
+    if recorded.unused:
+        click.echo(f"robotom: note: {recorded.unused} of the file's {recorded.given} frames are at no step of the world "
+                   f"({world.dt:g} s) and too far from the frames around it to interpolate (more than "
+                   f"{MAX_GAP_STEPS:g} steps apart), so they are not used (README: Recorded tracks)", err=True)
+    if recorded.headings and not config.observer.search.fits_headings(config.observer):
+        click.echo(f"robotom: note: {config.observer.strategy} fits positions, so the file's headings after each start "
+                   "are not used (--strategy lm fits the reported poses, headings included)", err=True)
     with Output(out) as place:  # checked and locked before any work
         _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(

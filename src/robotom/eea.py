@@ -258,17 +258,23 @@ class Observer:
         for hook in hooks:
             hook.after_estimation(self, st, models, entry)
         if st.cycle < c.trajectories - 1:
-            # A lone voter cannot disagree with itself: then all models vote.
-            new_scene, new_u, dis = self.next_scene(st, voters if len(voters) > 1 else models, rng)
-            st.traj = np.concatenate([st.traj, observe(new_scene)])
-            st.scene = st.scene.concat(new_scene)
-            st.u = np.concatenate([st.u, new_u[None]])
-            entry["disagreement"] = dis
+            if self.grows(st):
+                # A lone voter cannot disagree with itself: then all models vote.
+                new_scene, new_u, dis = self.next_scene(st, voters if len(voters) > 1 else models, rng)
+                st.traj = np.concatenate([st.traj, observe(new_scene)])
+                st.scene = st.scene.concat(new_scene)
+                st.u = np.concatenate([st.u, new_u[None]])
+                entry["disagreement"] = dis
             st.islands, entry["restarts"] = self.restart(st.islands, rng)
         st.history.append(entry)
         st.cycle += 1
         for hook in hooks:
             hook.after_cycle(self, st)
+
+    def grows(self, st: EEAState) -> bool:
+        """Whether the bank takes another trajectory after this cycle's estimation (EEA: after
+        every cycle but the last)."""
+        return True
 
     def result(self, st: EEAState) -> EEAResult:
         models, fitness = self.top_models(st.islands)
@@ -308,13 +314,20 @@ class Replay(Observer):
     estimation (the strategies' horizons and restarts included); nothing is
     chosen, and each cycle's history records the models' disagreement on the
     trajectory that comes next. Placements are NaN: the scenes are given.
+    A file with fewer trajectories than EEA's cycles (``config.trajectories``)
+    gets EEA's number of estimation phases all the same: after its last
+    trajectory the remaining phases refit the whole bank, so that one long
+    recording is fitted with the budget of a run, not of its first cycle.
     """
 
     def __init__(self, world: World, config: ObserverConfig, scene: Scene, tracks: np.ndarray) -> None:
         import dataclasses
 
-        super().__init__(world, dataclasses.replace(config, trajectories=len(scene)))
+        super().__init__(world, dataclasses.replace(config, trajectories=max(len(scene), config.trajectories)))
         self.scene, self.tracks = scene, tracks
+
+    def grows(self, st: "EEAState") -> bool:
+        return len(st.scene) < len(self.scene)
 
     def _track(self, k: int) -> np.ndarray:
         return self.tracks[k : k + 1]

@@ -498,7 +498,8 @@ def fit(
 
     Estimation only (:class:`robotom.eea.Replay`): the bank grows by one
     recorded trajectory per cycle, in the file's order, with the budget
-    and schedule of EEA's estimation. ``world`` is taken with the tracks'
+    and schedule of EEA's estimation (at least its number of phases, for a
+    file of fewer trajectories). ``world`` is taken with the tracks'
     length. The report gives each model's error on the tracks themselves
     (:func:`fit_errors`): there is no actor to hold lights out from.
     """
@@ -517,8 +518,11 @@ def fit(
         "trajectories": len(recorded.scene),
         "labels": list(recorded.labels),
         "frames": recorded.frames,
+        "frames_in_file": recorded.given,
+        "frames_unused": recorded.unused,
         "steps": recorded.steps,
         "headings": recorded.headings,
+        "headings_used": recorded.headings and config.observer.search.fits_headings(config.observer),
     }
     report["fit"] = fit_errors(world, result, recorded.scene, recorded.tracks)
     if result.selection is not None:

@@ -9,8 +9,13 @@ A track file is a CSV with a header row and one row per reported frame:
   the world's step (``dt``, 0.1 s): a frame at a multiple of it is used as
   it is; between two frames less than a step apart (a camera at 25 or 30
   frames a second) the position at each step in between is interpolated
-  linearly; a step with neither is not reported (a tracker reporting a few
-  times a second), and the observer compares only the frames it has;
+  linearly, and so is the step nearest a frame off the grid, between the
+  frames around it where they are at most two steps apart (a camera at 7
+  or 8 frames a second, or at 10 with a jittering clock); a step with
+  neither is not reported (a tracker reporting a few times a second), and
+  the observer compares only the frames it has. A frame whose nearest step
+  is left unreported is not used (``Tracks.unused``, which ``robotom fit``
+  reports);
 * ``x``, ``y``: position (cm);
 * ``light_x``, ``light_y``: the light (cm), the same on every row of a
   trajectory;
@@ -63,6 +68,8 @@ class Tracks:
     steps: int
     headings: bool  #: whether any heading after a start was reported
     traps: bool = False  #: whether the file gave traps (trap_x, trap_y)
+    given: int = 0  #: the file's frames (rows), starts included
+    unused: int = 0  #: the file's frames whose nearest step of the world is not reported (:func:`on_grid`)
 
     @property
     def frames(self) -> int:
@@ -88,21 +95,32 @@ def _number(text: str, name: str, where: str) -> float:
     return v
 
 
+#: the longest gap between two frames (in steps of the world) across which the position at the
+#: step nearest one of them is interpolated (:func:`on_grid`)
+MAX_GAP_STEPS = 2.0
+
+
 def on_grid(frames: np.ndarray, dt: float) -> np.ndarray:
     """Frames ``(n, 4)`` of (t, x, y, heading), t increasing from 0, as poses ``(T + 1, 3)`` at
-    the steps ``k dt``: a frame at a step as it is; a step between two frames less than a step
-    apart interpolated linearly (the heading by the shorter way round, NaN unless both have
-    one); any other step NaN (not reported)."""
+    the steps ``k dt``: a frame at a step as it is; a step between two frames at most a step
+    apart (a camera faster than the world's step), and the step nearest a frame between two
+    frames at most :data:`MAX_GAP_STEPS` steps apart (a camera at 7 or 8 frames a second, or at
+    the world's rate with a jittering clock), interpolated linearly between the two frames
+    around it (the heading by the shorter way round, NaN unless both have one); any other step
+    NaN (not reported: a tracker a few times a second, off the world's grid, between frames
+    too far apart to interpolate)."""
     t = frames[:, 0]
     tol = 1e-6 * max(1.0, float(t[-1]))
     n = int(math.floor(t[-1] / dt + 1e-6))
     out = np.full((n + 1, 3), np.nan)
+    nearest = np.zeros(n + 1, dtype=bool)  # the steps nearest some frame
+    nearest[np.clip(np.rint(t / dt).astype(np.int64), 0, n)] = True
     for k in range(n + 1):
         tk = k * dt
         i = int(np.searchsorted(t, tk - tol))  # the first frame at or after the step
         if i < t.size and abs(t[i] - tk) <= tol:
             out[k] = frames[i, 1:]
-        elif 0 < i < t.size and t[i] - t[i - 1] <= dt + tol:
+        elif 0 < i < t.size and t[i] - t[i - 1] <= (MAX_GAP_STEPS if nearest[k] else 1.0) * dt + tol:
             f = (tk - t[i - 1]) / (t[i] - t[i - 1])
             a, b = frames[i - 1, 1:], frames[i, 1:]
             out[k, :2] = a[:2] + f * (b[:2] - a[:2])
@@ -202,11 +220,13 @@ def read_tracks(path: str | Path, world: World) -> Tracks:
         raise RobotomError(f"{path}: {len(frames)} trajectories of up to {longest} steps are {len(frames) * (longest + 1)} "
                            f"poses on the world's grid ({world.dt:g} s), more than the {MAX_POSES} robotom fits at once: "
                            "fit fewer or shorter trajectories")
-    gridded = []
+    gridded, unused = [], 0
     for label, fr, line in zip(labels, frames, first_row):
         if len(fr) < 2:
             raise RobotomError(f"{path}: row {line}: trajectory {label!r} has only its start; it needs two frames at least")
         g = on_grid(np.array(fr), world.dt)
+        near = np.clip(np.rint(np.array(fr)[:, 0] / world.dt).astype(np.int64), 0, g.shape[0] - 1)
+        unused += int(np.isnan(g[near, 0]).sum())
         if g.shape[0] < 2 or np.isnan(g[1:, 0]).all():
             raise RobotomError(f"{path}: row {line}: trajectory {label!r} has no frame at a step of the world "
                                f"({world.dt:g} s) after its start, nor two frames less than a step apart")
@@ -222,7 +242,7 @@ def read_tracks(path: str | Path, world: World) -> Tracks:
     traps = np.array([f[2:] for f in fixed]) if has_trap else None
     scene = Scene.make(lights, traps, tracks[:, 0].copy())
     headings = bool((~np.isnan(tracks[:, 1:, 2])).any())
-    return Tracks(scene, tracks, tuple(labels), steps, headings, has_trap)
+    return Tracks(scene, tracks, tuple(labels), steps, headings, has_trap, sum(len(fr) for fr in frames), unused)
 
 
 def write_tracks(

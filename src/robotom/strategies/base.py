@@ -103,6 +103,12 @@ class Strategy(ABC):
     #: strategy serves (:meth:`serves`, :func:`robotom.config.noisy_default`)
     model_classes: ClassVar[tuple[str, ...] | None] = None
 
+    def fits_headings(self, config: "ObserverConfig") -> bool:
+        """Whether the fit uses the track's headings after each start (a recorded track may report
+        them, :mod:`robotom.tracks`): the ES strategies compare positions, and poses only under
+        the one-step metric."""
+        return config.metric == "onestep"
+
     # -- configuration -----------------------------------------------------
     def preset(self) -> dict[str, Any]:
         """ObserverConfig fields that make up this strategy (the gated ensemble, robust ES)."""

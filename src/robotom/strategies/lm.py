@@ -126,6 +126,9 @@ class LMStrategy(Strategy):
     def budget_per_cycle(self, config: Any) -> int:
         return config.lm_iterations
 
+    def fits_headings(self, config: Any) -> bool:
+        return True  # one-step residuals of the reported poses, headings included
+
     def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
         # the Jacobian (forward mode: about three rollouts' work, measured by ``robotom bench``;
         # forward differences: N_w + 1 residual evaluations) and the trial steps

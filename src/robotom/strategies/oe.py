@@ -119,6 +119,9 @@ class OEStrategy(LMStrategy):
     kernels = ("rollout_jacobian",)
     description = "output error: Levenberg-Marquardt on free-running positions against the track, racing starts"
 
+    def fits_headings(self, config: Any) -> bool:
+        return False  # free-running positions against the track's, from starts of its own making
+
     def evaluations_per_unit(self, config: Any, n_weights: int) -> float:
         # the starts still racing, averaged over the run's phases (the early ones, on short
         # horizons, cost less per start; this only ranks runs for scheduling)
