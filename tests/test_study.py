@@ -72,6 +72,17 @@ def test_study_writes_the_same_bytes_for_the_same_arguments(tmp_path):
     assert "s of observer per run" in first.stderr and "seconds" not in (tmp_path / "a" / "study.json").read_text()
     timings = json.loads((tmp_path / "a" / "timings.json").read_text())
     assert list(timings) == ["lm/position/eea"] and timings["lm/position/eea"] > 0
+    # each kept run too: the same bytes, its time beside it in timings/
+    rows = sorted(p.name for p in (tmp_path / "a" / "rows").iterdir())
+    assert len(rows) == 2 and rows == sorted(p.name for p in (tmp_path / "a" / "timings").iterdir())
+    for name in rows:
+        assert (tmp_path / "a" / "rows" / name).read_bytes() == (tmp_path / "b" / "rows" / name).read_bytes(), name
+        assert "seconds" not in (tmp_path / "a" / "rows" / name).read_text()
+    kept = [json.loads((tmp_path / "a" / "timings" / n).read_text()) for n in rows]
+    assert timings["lm/position/eea"] == pytest.approx(sum(kept) / 2)
+    again = CliRunner().invoke(main, [*args, "--out", str(tmp_path / "a")])  # every row kept: the times kept too
+    assert again.exit_code == 0, again.output
+    assert json.loads((tmp_path / "a" / "timings.json").read_text()) == timings
 
 
 def test_study_rejects_unknown_strategy():

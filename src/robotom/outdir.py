@@ -281,7 +281,7 @@ MARKER = ".robotom-result"
 #: what a result of each kind holds (top-level names); anything else in a folder is the user's
 RESULT_FILES = {
     "run": {"report.json", "actor.json", "models", "data.npz"},
-    "study": {"study.json", "study.md", "timings.json", "rows"},
+    "study": {"study.json", "study.md", "timings.json", "rows", "timings"},
     "reproduce": {"runs", "checkpoints", "figures", "table3.json", "table3.md", "table3.csv",
                   "active_vs_passive.json", "active_vs_passive.md"},
 }

@@ -161,8 +161,17 @@ def study(
             done = run_one(world, a, seed, configure(config, variant), threshold)
             row = json.loads(to_json({"variant": variant.label, **dataclasses.asdict(variant), **done}))
             if kept is not None:
+                # the row without its time (the result's files are the same bytes for the same
+                # arguments); the time beside it, in timings/, for timings.json
+                seconds = row.pop("seconds")
+                timing = seconds_file(kept)
+                timing.parent.mkdir(parents=True, exist_ok=True)
+                atomic_write_json(timing, seconds)
                 kept.parent.mkdir(parents=True, exist_ok=True)
                 atomic_write_json(kept, {"fingerprint": key, "row": row})
+                row["seconds"] = seconds
+        elif kept is not None:
+            row["seconds"] = _kept_seconds(kept)
         rows.append(row)
         if progress is not None:
             progress("study", i + 1, total)
@@ -170,11 +179,28 @@ def study(
 
 
 def keep_only(work: Path, variant_list: Sequence[Variant], seeds: Sequence[int]) -> None:
-    """Remove from ``work``'s rows those of other variants or seeds (an earlier, larger study's)."""
+    """Remove from ``work``'s rows (and their times) those of other variants or seeds (an earlier,
+    larger study's)."""
     wanted = {row_file(work, v, s).name for v in variant_list for s in seeds}
-    for p in (work / "rows").glob("*.json"):
-        if p.name not in wanted:
-            p.unlink(missing_ok=True)
+    for folder in ("rows", "timings"):
+        for p in (work / folder).glob("*.json"):
+            if p.name not in wanted:
+                p.unlink(missing_ok=True)
+
+
+def seconds_file(row: Path) -> Path:
+    """Where the observer's seconds of the row kept at ``row`` are kept: ``timings/`` beside ``rows/``."""
+    return row.parent.parent / "timings" / row.name
+
+
+def _kept_seconds(row: Path) -> float | None:
+    """The seconds kept for the row at ``row``; None where there are none (a row kept before they
+    were kept apart, or a time that cannot be read)."""
+    try:
+        v = json.loads(seconds_file(row).read_text())
+        return float(v) if isinstance(v, (int, float)) else None
+    except (OSError, ValueError):
+        return None
 
 
 def row_file(work: Path, variant: Variant, seed: int) -> Path:
@@ -382,7 +408,9 @@ def timings(rows: list[dict[str, Any]]) -> dict[str, float]:
     result files, which are byte-identical for the same arguments."""
     out: dict[str, float] = {}
     for label in dict.fromkeys(r["variant"] for r in rows):
-        out[label] = float(np.mean([r["seconds"] for r in rows if r["variant"] == label]))
+        timed = [r["seconds"] for r in rows if r["variant"] == label and r.get("seconds") is not None]
+        if timed:  # (rows kept without a time are left out)
+            out[label] = float(np.mean(timed))
     return out
 
 
