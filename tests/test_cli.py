@@ -52,6 +52,15 @@ def test_simulate_a_saved_controller_with_start_and_trap(tmp_path):
     r = invoke("simulate", "--env", "car-trap", "--controller", tmp_path / "c.json", "--light", 30, 0, "--start", 1, 2, 0.5, "--trap", 10, 0, "--steps", 5)
     assert r.exit_code == 0, r.output
     assert r.stdout.splitlines()[1].startswith("0,1.000000,2.000000,0.500000")
+    assert "no trap sensors" not in r.stderr
+
+
+def test_simulate_says_a_trap_changes_nothing_in_a_world_without_trap_sensors():
+    args = ("simulate", "--controller", "helper_actors:seeker", "--light", 40, 20, "--steps", 5)
+    with_trap = invoke(*args, "--env", "car", "--trap", 10, 0)
+    assert with_trap.exit_code == 0, with_trap.output
+    assert "car has no trap sensors, so --trap changes nothing" in with_trap.stderr
+    assert with_trap.stdout == invoke(*args, "--env", "car").stdout  # the same path, as said
 
 
 @pytest.mark.parametrize(
@@ -342,7 +351,10 @@ def test_plain_robotom_shows_the_help():
     "args, fragment",
     [
         (["study", "--env", "car", "--strategy", "lm,lm"], "names lm more than once"),
-        (["study", "--env", "car", "--metric", "position,,position"], "names position more than once"),
+        (["study", "--env", "car", "--metric", "position, position"], "names position more than once"),
+        (["study", "--env", "car", "--strategy", "lm,,oe"], "'lm,,oe' has an empty name between commas"),
+        (["study", "--env", "car", "--exploration", "eea,"], "'eea,' has an empty name between commas"),
+        (["reproduce", "--envs", "car,,epuck", "--scale", "smoke"], "'car,,epuck' has an empty name between commas"),
         (["reproduce", "--envs", "car,car", "--scale", "smoke"], "names a world twice"),
         (["reproduce", "--envs", "car", "--executor", "ray", "--address", "127.0.0.1:1", "--scale", "smoke"],
          "no Ray cluster answers there"),

@@ -145,8 +145,9 @@ def test_finished_runs_made_by_other_code_are_refused_not_mixed_in(smoke, tmp_pa
             data["code"] = code
         mine.write_text(json.dumps(data))
         before = (d / "table3.json").read_bytes()
-        with pytest.raises(RobotomError, match=r"runs/car/run_01 was made by other robotom code \(an upgrade or an edit"):
+        with pytest.raises(RobotomError, match=r"runs/car/run_01 was made by other robotom code \(an upgrade or an edit") as exc:
             rp.reproduce(d, ["car", "epuck"], runs=2, scale="smoke", figures=False)
+        assert str(exc.value).endswith(f"use another --out, or delete {d} to redo")  # DIR named once
         assert (d / "table3.json").read_bytes() == before
         assert not any(p.name.endswith("robotom-partial") for p in tmp_path.iterdir())  # no work begun
     rp.reproduce(out, ["car", "epuck"], runs=2, scale="smoke", figures=False)  # the same code: resumed as it was

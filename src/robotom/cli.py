@@ -382,6 +382,9 @@ def simulate(env: str, spec: str, actor_timeout: float, light: tuple[float, floa
 
     EmbodimentConfig(engine=engine, engine_noise=engine_noise)  # checked: noise to turn off where there is none
     world = engine_world(_world(env), engine, engine_noise)
+    if trap is not None and not world.trap_sensors:
+        click.echo(f"robotom: note: {env} has no trap sensors, so --trap changes nothing "
+                   "(a world that senses traps: --env car-trap)", err=True)
     with _actor_output_to_stderr() as csv:  # whatever the actor writes goes to standard error
         actor = load_actor(spec, world, timeout=actor_timeout)
         scene = Scene.make([light], None if trap is None else [trap], [start])
@@ -526,7 +529,7 @@ def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, 
 @MODEL
 @HIDDEN
 @REFITS
-@click.option("--track-noise", type=click.FloatRange(min=0, min_open=True), default=None, metavar="CM",
+@click.option("--track-noise", type=FiniteFloat(min=0, min_open=True), default=None, metavar="CM",
               help="The tracker's accuracy (cm on x and y): with it --strategy oe-pf reconstructs a car's poses by particles (README: The particle smoother).")
 def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, track_noise: float | None) -> None:
     """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""
@@ -597,7 +600,10 @@ def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy
 
         engine = embodiment.get("engine") or "fast"
         envs = ",".join(ENGINES[engine].worlds) if engine in ENGINES else "car,car-trap,epuck"
-    env_list = [e.strip() for e in envs.split(",") if e.strip()]
+    env_list = [e.strip() for e in envs.split(",")]
+    if len(env_list) > 1 and not all(env_list):  # as choices_of: a name left out is not a choice
+        raise click.BadParameter(f"{envs!r} has an empty name between commas", param_hint="--envs")
+    env_list = [e for e in env_list if e]
     if not env_list:
         raise click.BadParameter("no world given", param_hint="--envs")
     from .observation import ObservationConfig

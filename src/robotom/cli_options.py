@@ -222,7 +222,10 @@ def choices_of(source: Callable[[], Sequence[str]]):
         if value is None:
             return None
         allowed = tuple(source())
-        items = [v.strip() for v in value.split(",") if v.strip()]
+        items = [v.strip() for v in value.split(",")]
+        if len(items) > 1 and not all(items):  # "lm,,oe" or "lm,": a name left out, not a choice
+            raise click.BadParameter(f"{value!r} has an empty name between commas")
+        items = [v for v in items if v]
         twice = sorted({v for v in items if items.count(v) > 1})
         if twice:
             raise click.BadParameter(f"{value!r} names {', '.join(twice)} more than once")

@@ -122,10 +122,9 @@ def check_finished(task: Task, where: str | Path | None = None) -> None:
     except RobotomError:
         have = None
     seed = {"entropy": task.root_seed, "spawn_key": list(task.seed().spawn_key)}
-    name = f"runs/{task.env}/{task.run_dir.name}"
-    place = f"{where}/{name}" if where is not None else str(task.run_dir)
-    redo = f"use another --out, or delete {where if where is not None else 'it'} to redo" + (
-        f" (and {Path(task.out)})" if where is not None else "")
+    place = str(task.run_dir)  # in DIR, or in the work beside it
+    also = f" and {Path(task.out)}" if where is not None and Path(task.out) != Path(where) else ""
+    redo = f"use another --out, or delete {where if where is not None else 'it'}{also} to redo"
     if have == want and report.get("seed") == seed and report.get("code") != code_digest():
         # the same configuration and seed, other code: not the same result (a report made before
         # reports carried the digest has none, and was made by other code too)
