@@ -439,7 +439,7 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @click.option("--generations", type=click.IntRange(min=1, max=10**9), default=None, help="ES strategies: estimation generations in all.")
 @ITERATIONS
 @SCALE
-@click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary), OUT/study.md and each run in OUT/rows/; the same command after a kill, or with more --seeds, runs only the runs not done.")
+@click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary), OUT/study.md, each run in OUT/rows/ (its time in OUT/timings/, the mean per variant in OUT/timings.json); the same command after a kill, or with more --seeds, runs only the runs not done.")
 @click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: any of run's --model (`robotom run --help`; auto and auto+clip choose the class from the bank in each run); a name not known is an error that lists them.")
 @HIDDEN
 @REFITS
