@@ -43,6 +43,7 @@ from .cli_options import (
     SEED,
     STRATEGY,
     FiniteFloat,
+    comma_names,
     choices_of,
     exploration_names,
     LIGHT_ANGLES,
@@ -600,10 +601,7 @@ def reproduce(out, scale, runs, envs, seed, workers, executor, address, strategy
 
         engine = embodiment.get("engine") or "fast"
         envs = ",".join(ENGINES[engine].worlds) if engine in ENGINES else "car,car-trap,epuck"
-    env_list = [e.strip() for e in envs.split(",")]
-    if len(env_list) > 1 and not all(env_list):  # as choices_of: a name left out is not a choice
-        raise click.BadParameter(f"{envs!r} has an empty name between commas", param_hint="--envs")
-    env_list = [e for e in env_list if e]
+    env_list = comma_names(envs, param_hint="--envs")
     if not env_list:
         raise click.BadParameter("no world given", param_hint="--envs")
     from .observation import ObservationConfig

@@ -215,6 +215,15 @@ LIGHT_ANGLES = click.option("--light-angles", type=click.IntRange(min=1, max=100
                             help="Exploitation: candidate light angles (equally spaced) for ToM and the oracle; 720 makes the grid no floor. [default: 120]")
 
 
+def comma_names(value: str, param_hint: str | None = None) -> list[str]:
+    """The names of a comma-separated list, stripped; "lm,,oe" or "lm," (a name left out, not a
+    choice) is a usage error."""
+    items = [v.strip() for v in value.split(",")]
+    if len(items) > 1 and not all(items):
+        raise click.BadParameter(f"{value!r} has an empty name between commas", param_hint=param_hint)
+    return [v for v in items if v]
+
+
 def choices_of(source: Callable[[], Sequence[str]]):
     """Callback for a comma-separated list of names from a registry."""
 
@@ -222,10 +231,7 @@ def choices_of(source: Callable[[], Sequence[str]]):
         if value is None:
             return None
         allowed = tuple(source())
-        items = [v.strip() for v in value.split(",")]
-        if len(items) > 1 and not all(items):  # "lm,,oe" or "lm,": a name left out, not a choice
-            raise click.BadParameter(f"{value!r} has an empty name between commas")
-        items = [v for v in items if v]
+        items = comma_names(value)
         twice = sorted({v for v in items if items.count(v) > 1})
         if twice:
             raise click.BadParameter(f"{value!r} names {', '.join(twice)} more than once")
