@@ -100,6 +100,11 @@ def _number(text: str, name: str, where: str) -> float:
 MAX_GAP_STEPS = 2.0
 
 
+def nearest_steps(t: np.ndarray, dt: float, n: int) -> np.ndarray:
+    """The step ``0 .. n`` nearest each frame time ``t`` (a frame past the grid's last step: that step)."""
+    return np.clip(np.rint(np.asarray(t) / dt).astype(np.int64), 0, n)
+
+
 def on_grid(frames: np.ndarray, dt: float) -> np.ndarray:
     """Frames ``(n, 4)`` of (t, x, y, heading), t increasing from 0, as poses ``(T + 1, 3)`` at
     the steps ``k dt``: a frame at a step as it is; a step between two frames at most a step
@@ -114,7 +119,7 @@ def on_grid(frames: np.ndarray, dt: float) -> np.ndarray:
     n = int(math.floor(t[-1] / dt + 1e-6))
     out = np.full((n + 1, 3), np.nan)
     nearest = np.zeros(n + 1, dtype=bool)  # the steps nearest some frame
-    nearest[np.clip(np.rint(t / dt).astype(np.int64), 0, n)] = True
+    nearest[nearest_steps(t, dt, n)] = True
     for k in range(n + 1):
         tk = k * dt
         i = int(np.searchsorted(t, tk - tol))  # the first frame at or after the step
@@ -225,8 +230,7 @@ def read_tracks(path: str | Path, world: World) -> Tracks:
         if len(fr) < 2:
             raise RobotomError(f"{path}: row {line}: trajectory {label!r} has only its start; it needs two frames at least")
         g = on_grid(np.array(fr), world.dt)
-        near = np.clip(np.rint(np.array(fr)[:, 0] / world.dt).astype(np.int64), 0, g.shape[0] - 1)
-        unused += int(np.isnan(g[near, 0]).sum())
+        unused += int(np.isnan(g[nearest_steps(np.array(fr)[:, 0], world.dt, g.shape[0] - 1), 0]).sum())
         if g.shape[0] < 2 or np.isnan(g[1:, 0]).all():
             raise RobotomError(f"{path}: row {line}: trajectory {label!r} has no frame at a step of the world "
                                f"({world.dt:g} s) after its start, nor two frames less than a step apart")
