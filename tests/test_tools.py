@@ -41,3 +41,48 @@ def test_heading_flips_refuses_bad_arguments_in_one_line(capsys, args, message):
     assert hf.main(args) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.fixture
+def own_registry(monkeypatch):
+    """The strategies the diagnostic registers are gone after the test (the registry as it was)."""
+    from robotom import strategies
+
+    monkeypatch.setattr(strategies, "STRATEGIES", dict(strategies.STRATEGIES))
+
+
+def test_exact_warm_fits_its_twins_to_the_actors_exact_poses(own_registry):
+    """The diagnostic's twins differ from the default only in their warm track: the actor's own
+    poses under the bank's lights, whatever the track shows."""
+    from robotom.actors import load_actor, observe_actor
+    from robotom.placement import decode, random_placements
+    from robotom.strategies import Bank, get_strategy
+    from robotom.worlds import make_world
+
+    ew = _load("exact_warm")
+    world = make_world("car")
+    actor = load_actor("robotom.braitenberg:car_seeker", world)
+    scene = decode(world, random_placements(world, 3, np.random.default_rng(0)))
+    noisy = observe_actor(world, actor, scene) + 5.0  # a track far off: the twin does not look at it
+    for base, name in (("oe-pf", "exact-joint"), ("oe-warm", "exact-onestep")):
+        twin = get_strategy(ew.exact_twin(base, name, world, actor))
+        assert isinstance(twin, type(get_strategy(base)))  # the base's fit, started elsewhere
+        np.testing.assert_array_equal(twin.warm_track(Bank(scene, noisy), None), observe_actor(world, actor, scene))
+    ew.exact_twin("oe-pf", "exact-joint", world, actor)  # registered again for the next seed's actor: no error
+
+
+def test_exact_warm_prints_its_table_and_the_same_numbers_twice(capsys, own_registry):
+    ew = _load("exact_warm")
+    assert ew.main(["--env", "car", "--seeds", "0", "--scale", "smoke"]) == 0
+    first = capsys.readouterr().out
+    assert first.startswith("| seed | default: % of extent (gap) | joint fit, exact poses") and "\n| 0 | " in first
+    assert ew.main(["--env", "car", "--seeds", "0", "--scale", "smoke"]) == 0
+    assert capsys.readouterr().out == first
+
+
+@pytest.mark.parametrize("args, message", [(["--seeds", "x"], "--seeds"), (["--noise", "-1"], "--noise")])
+def test_exact_warm_refuses_bad_arguments_in_one_line(capsys, args, message):
+    ew = _load("exact_warm")
+    assert ew.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
