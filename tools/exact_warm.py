@@ -27,15 +27,13 @@ fit over the actor's own); the same arguments give the same numbers.
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import sys
 from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from heading_flips import seed_list  # noqa: E402  (the tools' own seed syntax: 0-19 or 3,4,6)
+from heading_flips import parse_args  # noqa: E402  (the tools' own arguments: --env, --seeds 0-19 or 3,4,6, --noise)
 
 from robotom.actors import Actor, observe_actor  # noqa: E402
 from robotom.config import configure, observing, scale_config, strategy_for  # noqa: E402
@@ -81,16 +79,8 @@ def measure(env: str, seed: int, noise: float, scale: str = "quick") -> dict[str
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="car", choices=["car", "car-trap"])
-    parser.add_argument("--seeds", default="0-3")
-    parser.add_argument("--noise", type=float, default=0.5, help="tracking noise, cm on x and y")
-    parser.add_argument("--scale", default="quick")
-    args = parser.parse_args(argv)
     try:
-        if not args.noise > 0:
-            raise RobotomError(f"--noise must be a positive number of cm (got {args.noise})")
-        seeds = seed_list(args.seeds)
+        args, seeds = parse_args(argv, __doc__.splitlines()[0], env="car", seeds="0-3")
         lines = ["| seed | " + " | ".join(f"{v}: % of extent (gap)" for v in VARIANTS) + " |",
                  "|---|" + "---|" * len(VARIANTS)]
         for seed in seeds:

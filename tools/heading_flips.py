@@ -70,17 +70,25 @@ def seed_list(text: str) -> list[int]:
     return seeds
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="car-trap", choices=["car", "car-trap"])
-    parser.add_argument("--seeds", default="0-19")
+def parse_args(argv: list[str] | None, description: str, env: str = "car-trap",
+               seeds: str = "0-19") -> tuple[argparse.Namespace, list[int]]:
+    """The tools' arguments (``--env``, a car world; ``--seeds``; ``--noise``, positive, cm;
+    ``--scale``) and the seeds as a list; a bad value is a :class:`RobotomError`."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--env", default=env, choices=["car", "car-trap"])
+    parser.add_argument("--seeds", default=seeds)
     parser.add_argument("--noise", type=float, default=0.5, help="tracking noise, cm on x and y")
     parser.add_argument("--scale", default="quick")
     args = parser.parse_args(argv)
+    if not args.noise > 0:
+        raise RobotomError(f"--noise must be a positive number of cm (got {args.noise})")
+    return args, seed_list(args.seeds)
+
+
+def main(argv: list[str] | None = None) -> int:
     try:
-        if not args.noise > 0:
-            raise RobotomError(f"--noise must be a positive number of cm (got {args.noise})")
-        rows = [(s, measure(args.env, s, args.noise, args.scale)) for s in seed_list(args.seeds)]
+        args, seeds = parse_args(argv, __doc__.splitlines()[0])
+        rows = [(s, measure(args.env, s, args.noise, args.scale)) for s in seeds]
     except RobotomError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
