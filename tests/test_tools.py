@@ -35,10 +35,12 @@ def test_heading_flips_prints_its_table_and_the_same_numbers_twice(capsys):
     assert capsys.readouterr().out == first
 
 
-@pytest.mark.parametrize("args, message", [(["--seeds", "x"], "--seeds"), (["--noise", "0"], "--noise")])
-def test_heading_flips_refuses_bad_arguments_in_one_line(capsys, args, message):
-    hf = _load("heading_flips")
-    assert hf.main(args) == 2
+@pytest.mark.parametrize("tool, args, message", [
+    ("heading_flips", ["--seeds", "x"], "--seeds"), ("heading_flips", ["--noise", "0"], "--noise"),
+    ("exact_warm", ["--seeds", "x"], "--seeds"), ("exact_warm", ["--noise", "-1"], "--noise"),
+])
+def test_the_tools_refuse_bad_arguments_in_one_line(capsys, tool, args, message):
+    assert _load(tool).main(args) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
 
@@ -78,11 +80,3 @@ def test_exact_warm_prints_its_table_and_the_same_numbers_twice(capsys, own_regi
     assert first.startswith("| seed | default: % of extent (gap) | joint fit, exact poses") and "\n| 0 | " in first
     assert ew.main(["--env", "car", "--seeds", "0", "--scale", "smoke"]) == 0
     assert capsys.readouterr().out == first
-
-
-@pytest.mark.parametrize("args, message", [(["--seeds", "x"], "--seeds"), (["--noise", "-1"], "--noise")])
-def test_exact_warm_refuses_bad_arguments_in_one_line(capsys, args, message):
-    ew = _load("exact_warm")
-    assert ew.main(args) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1

@@ -1,12 +1,15 @@
 """What made a result: robotom's version and a digest of the source that ran.
 
 A study keeps each finished row so that the same command resumes
-(:func:`robotom.study.study`); a row made by other code is not the same
-result, even with the same configuration and seed. The version alone does
-not tell (it moves with releases, not with every change), so the rows'
-fingerprint carries :func:`code_digest`, a digest of every Python source
-file of the installed package: any change to robotom's code runs the rows
-again instead of mixing old rows into a new table.
+(:func:`robotom.study.study`), ``reproduce`` its finished runs, and a run
+its EEA checkpoint; a row, run or checkpoint made by other code is not the
+same result, even with the same configuration and seed. The version alone
+does not tell (it moves with releases, not with every change), so each
+carries :func:`code_digest`, a digest of every Python source file of the
+installed package (a study row's fingerprint, ``report.json``'s ``code``, a
+checkpoint's context): after any change to robotom's code a study runs its
+rows again, and ``reproduce`` and ``run`` refuse what the other code left,
+instead of mixing old work into a new table or run.
 """
 
 from __future__ import annotations
