@@ -42,6 +42,7 @@ import numpy as np
 from numba import njit
 
 from . import simd  # noqa: F401 - before any kernel compiles: 512-bit vectors where the CPU has them
+from . import threads  # noqa: F401 - before any kernel runs: its threads wait without spinning
 
 #: P(u) of atan z = z + z u P(u) on |z| <= tan(pi/8), lowest degree first
 ATAN_P = (
