@@ -38,6 +38,7 @@ def test_heading_flips_prints_its_table_and_the_same_numbers_twice(capsys):
 @pytest.mark.parametrize("tool, args, message", [
     ("heading_flips", ["--seeds", "x"], "--seeds"), ("heading_flips", ["--noise", "0"], "--noise"),
     ("exact_warm", ["--seeds", "x"], "--seeds"), ("exact_warm", ["--noise", "-1"], "--noise"),
+    ("joint_optimum", ["--seeds", "1-"], "--seeds"), ("joint_optimum", ["--seeds", "5-2"], "--seeds"), ("joint_optimum", ["--noise", "nan"], "--noise"),
 ])
 def test_the_tools_refuse_bad_arguments_in_one_line(capsys, tool, args, message):
     assert _load(tool).main(args) == 2
@@ -80,3 +81,18 @@ def test_exact_warm_prints_its_table_and_the_same_numbers_twice(capsys, own_regi
     assert first.startswith("| seed | default: % of extent (gap) | joint fit, exact poses") and "\n| 0 | " in first
     assert ew.main(["--env", "car", "--seeds", "0", "--scale", "smoke"]) == 0
     assert capsys.readouterr().out == first
+
+
+def test_joint_optimum_scores_every_fit_and_the_output_error_keeps_the_actor(capsys):
+    """One row per seed, a cell per fit; the output error started at the actor stays at it (its
+    search gap on the bank, the free run's distance over the actor's own, about 1), so a fit that
+    leaves the actor has its optimum elsewhere."""
+    jo = _load("joint_optimum")
+    assert jo.main(["--env", "car", "--seeds", "0", "--scale", "smoke"]) == 0
+    out = capsys.readouterr().out
+    assert "| seed | " + " | ".join(jo.ROWS) + " |" in out
+    row = next(line for line in out.splitlines() if line.startswith("| 0 | "))
+    cells = dict(zip(jo.ROWS, [c.strip() for c in row.strip("|").split("|")[1:]]))
+    assert len(cells) == len(jo.ROWS)
+    gap = float(cells["output error from the actor"].split("(")[1].rstrip(")"))
+    assert 0.9 < gap < 1.2

@@ -63,8 +63,11 @@ def seed_list(text: str) -> list[int]:
     seeds: list[int] = []
     try:
         for part in text.split(","):
-            lo, _, hi = part.partition("-")
-            seeds.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
+            lo, dash, hi = part.partition("-")
+            block = range(int(lo), int(hi) + 1) if dash else [int(lo)]
+            if not block:  # "5-2": a block of no seeds
+                raise ValueError(part)
+            seeds.extend(block)
     except ValueError:
         raise RobotomError(f"--seeds: expected seeds like 0-19 or 3,4,6 (got {text!r})") from None
     return seeds
