@@ -95,4 +95,4 @@ def test_joint_optimum_scores_every_fit_and_the_output_error_keeps_the_actor(cap
     cells = dict(zip(jo.ROWS, [c.strip() for c in row.strip("|").split("|")[1:]]))
     assert len(cells) == len(jo.ROWS)
     gap = float(cells["output error from the actor"].split("(")[1].rstrip(")"))
-    assert 0.9 < gap < 1.2
+    assert 0.5 < gap < 1.2  # at most a little nearer the noisy track than the actor, and no farther

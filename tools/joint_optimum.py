@@ -2,9 +2,10 @@
 
 ``tools/exact_warm.py`` asks whether a failed run lacks a reconstruction
 (the actor's exact poses in its warm fits). This asks the question beneath
-it: on the bank a run of ``robotom run`` saw (quick scale, positions only,
-the world's default observer), is the actor itself where the fits end when
-they start there? For each seed, each row's model is scored as the run
+it: on the bank a run of ``robotom run`` saw (positions only, the world's
+default observer, the quick scale unless ``--scale`` says otherwise), is
+the actor itself where the fits end when they start there? For each seed,
+each column's model is scored as the run
 scores its best model (held-out error against the noiseless actor, in % of
 the path's extent, and over the approach; the search gap on the bank):
 
@@ -69,8 +70,7 @@ def measure(env: str, seed: int, noise: float, scale: str = "quick") -> dict[str
     config = knowing_its_tracker(configure(config, strategy_for(None, config.observation, world)))
     outcome = run(world, seed, config)
     result, actor = outcome.eea, outcome.actor
-    assert actor is not None  # a run always has its actor
-    if result.models.shape[1] != actor.params.size:
+    if actor is None or result.models.shape[1] != actor.params.size:
         raise RobotomError(f"seed {seed}: the observer's models are not of the actor's class")
     held_scene, held_actual = heldout_phase(world, actor, config, generators(seed)["heldout"])
     exact = observe_actor(world, actor, result.scene)
@@ -107,7 +107,7 @@ def measure(env: str, seed: int, noise: float, scale: str = "quick") -> dict[str
 def main(argv: list[str] | None = None) -> int:
     try:
         args, seeds = parse_args(argv, __doc__.splitlines()[0], env="car", seeds="30,37")
-        got: dict[int, Any] = {s: measure(args.env, s, args.noise, args.scale) for s in seeds}
+        got: list[tuple[int, Any]] = [(s, measure(args.env, s, args.noise, args.scale)) for s in seeds]
     except RobotomError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print("| seed | " + " | ".join(ROWS) + " |")
     print("|---|" + "---|" * len(ROWS))
-    for s, cells in got.items():
+    for s, cells in got:
         print(f"| {s} | " + " | ".join(f"{p:.1f} / {a:.2f} ({g:.2f})" for p, a, g in (cells[r] for r in ROWS)) + " |")
     return 0
 
