@@ -229,8 +229,9 @@ def read_tracks(path: str | Path, world: World) -> Tracks:
     for label, fr, line in zip(labels, frames, first_row):
         if len(fr) < 2:
             raise RobotomError(f"{path}: row {line}: trajectory {label!r} has only its start; it needs two frames at least")
-        g = on_grid(np.array(fr), world.dt)
-        unused += int(np.isnan(g[nearest_steps(np.array(fr)[:, 0], world.dt, g.shape[0] - 1), 0]).sum())
+        arr = np.array(fr)
+        g = on_grid(arr, world.dt)
+        unused += int(np.isnan(g[nearest_steps(arr[:, 0], world.dt, g.shape[0] - 1), 0]).sum())
         if g.shape[0] < 2 or np.isnan(g[1:, 0]).all():
             raise RobotomError(f"{path}: row {line}: trajectory {label!r} has no frame at a step of the world "
                                f"({world.dt:g} s) after its start, nor two frames less than a step apart")
