@@ -96,3 +96,69 @@ def test_joint_optimum_scores_every_fit_and_the_output_error_keeps_the_actor(cap
     assert len(cells) == len(jo.ROWS)
     gap = float(cells["output error from the actor"].split("(")[1].rstrip(")"))
     assert 0.5 < gap < 1.2  # at most a little nearer the noisy track than the actor, and no farther
+
+
+def test_actor_weights_fisher_test_gives_the_textbook_values():
+    aw = _load("actor_weights")
+    assert aw.fisher_two_sided(3, 1, 1, 3) == pytest.approx(0.4857, abs=1e-4)  # Fisher's tea tasting
+    assert aw.fisher_two_sided(13, 3, 4, 20) == pytest.approx(7.375e-5, rel=1e-3)
+    assert aw.fisher_two_sided(1, 0, 0, 1) == pytest.approx(1.0) and aw.fisher_two_sided(2, 2, 2, 2) == pytest.approx(1.0)
+
+
+def _study_file(path, rows, actor=None):
+    import json
+
+    from robotom.config import scale_config
+
+    path.write_text(json.dumps({"env": "car", "actor": actor, "config": scale_config("smoke", "car").to_dict(),
+                                "rows": rows}))
+    return str(path)
+
+
+def test_actor_weights_splits_a_studys_runs_by_their_actors_largest_weight(tmp_path, capsys):
+    """Each run's actor is learned again from the study's own configuration, so its largest weight
+    is that of the actor the run observed; the summary counts each side's missed searches and
+    failed runs."""
+    from robotom.config import scale_config
+    from robotom.pipeline import actor_phase, generators
+    from robotom.worlds import make_world
+
+    aw = _load("actor_weights")
+    rows = [{"seed": 0, "search_gap": 3.0, "success": False, "variant": "v"},
+            {"seed": 1, "search_gap": 1.0, "success": True, "variant": "v"}]
+    study = _study_file(tmp_path / "study.json", rows)
+    weights = [float(np.abs(actor_phase(make_world("car"), scale_config("smoke", "car"), generators(s)["actor"])[0].params).max())
+               for s in (0, 1)]
+    assert weights[0] != weights[1]
+    threshold = sum(weights) / 2  # one actor on each side
+    assert aw.main([study, "--threshold", str(threshold)]) == 0
+    out = capsys.readouterr().out
+    assert f"| car | v | 0 | {weights[0]:.1f} | 3.00 | no |" in out
+    assert f"| car | v | 1 | {weights[1]:.1f} | 1.00 | yes |" in out
+    above, at_most = (1, 1, 1), (1, 0, 0)  # runs, missed, failed
+    if weights[0] < weights[1]:
+        above, at_most = at_most, above
+    assert f"| largest weight above {threshold:g} | {above[0]} | {above[1]} | {above[2]} |" in out
+    assert f"| largest weight at most {threshold:g} | {at_most[0]} | {at_most[1]} | {at_most[2]} |" in out
+
+
+@pytest.mark.parametrize("content, message", [
+    ("not json", "not a study.json"),
+    ('{"env": "car", "rows": []}', "not a study.json"),
+])
+def test_actor_weights_refuses_a_file_that_is_not_a_study_in_one_line(tmp_path, capsys, content, message):
+    bad = tmp_path / "study.json"
+    bad.write_text(content)
+    assert _load("actor_weights").main([str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_actor_weights_refuses_a_hand_written_actors_study_and_a_bad_threshold(tmp_path, capsys):
+    aw = _load("actor_weights")
+    study = _study_file(tmp_path / "study.json", [{"seed": 0, "search_gap": 1.0, "success": True}],
+                        actor="robotom.braitenberg:car_seeker")
+    assert aw.main([study]) == 2
+    assert "not the learned actors" in capsys.readouterr().err
+    assert aw.main([study, "--threshold", "0"]) == 2
+    assert "--threshold" in capsys.readouterr().err

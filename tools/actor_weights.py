@@ -1,0 +1,131 @@
+"""Which actors the camera observer's search misses: the learned actors' largest weights beside a study's runs.
+
+For every run of one or more ``robotom study`` results (their
+``study.json``), the actor that run observed (the one ``robotom run --seed
+S`` learns, from the study's own configuration) is learned again, and its
+largest weight in absolute value is printed beside the run's search gap
+(the best model's distance from the track over the actor's own:
+``report.json``'s ``bank_fit``) and whether the run succeeded. A summary
+splits the runs at ``--threshold``: how many of each side's searches
+missed the actor's basin (a gap over ``--gap``) and how many runs failed,
+with Fisher's exact test (two-sided) for each. The largest weight is the
+actor's, so this is evaluation only: no observer knows it.
+
+The README ("Search or information") quotes this script's output::
+
+    python tools/actor_weights.py docs/results/study/camera-pf-car-trap-machine-b.json docs/results/study/camera-pf-car-trap-20-39-machine-b.json
+
+It reads the files and learns the actors (about a second each); the same
+files give the same numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robotom.config import RunConfig
+from robotom.controller import Controller
+from robotom.errors import RobotomError
+from robotom.pipeline import actor_phase, generators
+from robotom.worlds import make_world
+
+#: the defaults: a weight this large (in absolute value) splits the actors; a search gap above
+#: ``GAP`` is a search that missed the actor's basin (README, "Search or information")
+THRESHOLD = 15.0
+GAP = 1.5
+
+
+def fisher_two_sided(a: int, b: int, c: int, d: int) -> float:
+    """Fisher's exact test, two-sided, of the table ``[[a, b], [c, d]]``: the probability, with
+    the margins fixed, of a table no more probable than this one."""
+    row, col, n = a + b, a + c, a + b + c + d
+
+    def p(x: int) -> float:
+        return math.comb(col, x) * math.comb(n - col, row - x) / math.comb(n, row)
+
+    here = p(a)
+    lo, hi = max(0, row + col - n), min(row, col)
+    return min(1.0, sum(q for q in (p(x) for x in range(lo, hi + 1)) if q <= here * (1 + 1e-9)))
+
+
+def load_rows(paths: list[str]) -> list[dict[str, Any]]:
+    """Every run of the studies ``paths``, each with its study's world and configuration; a
+    file that is not a study of learned actors is a :class:`RobotomError`."""
+    rows = []
+    for path in paths:
+        try:
+            study = json.loads(Path(path).read_text())
+            env, runs = study["env"], study["rows"]
+            config = RunConfig.from_dict(study["config"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise RobotomError(f"{path}: not a study.json that robotom study wrote ({exc})") from None
+        if study.get("actor") is not None:
+            raise RobotomError(f"{path}: its actor is {study['actor']}, not the learned actors this compares")
+        for r in runs:
+            if not isinstance(r, dict) or not {"seed", "search_gap", "success"} <= r.keys():
+                raise RobotomError(f"{path}: a run without its seed, search gap and success")
+            rows.append({"env": env, "config": config, "seed": int(r["seed"]), "variant": r.get("variant", ""),
+                         "gap": r["search_gap"], "success": bool(r["success"])})
+    if not rows:
+        raise RobotomError("no runs in the studies given")
+    return rows
+
+
+def largest_weight(env: str, config: RunConfig, seed: int) -> float:
+    """The largest weight, in absolute value, of the actor a run of ``seed`` learns."""
+    actor, _ = actor_phase(make_world(env), config, generators(seed)["actor"])
+    if not isinstance(actor, Controller):
+        raise RobotomError(f"seed {seed}: the actor is not a network")
+    return float(np.abs(actor.params).max())
+
+
+def summary(rows: list[dict[str, Any]], threshold: float, gap: float) -> list[tuple[str, int, int, int]]:
+    """Per side of ``threshold``: its label, runs, searches that missed (gap over ``gap``), failed runs."""
+    out = []
+    for label, side in ((f"largest weight above {threshold:g}", [r for r in rows if r["weight"] > threshold]),
+                        (f"largest weight at most {threshold:g}", [r for r in rows if r["weight"] <= threshold])):
+        missed = sum(1 for r in side if r["gap"] is not None and r["gap"] > gap)
+        out.append((label, len(side), missed, sum(1 for r in side if not r["success"])))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("studies", nargs="+", help="study.json files of robotom study")
+    parser.add_argument("--threshold", type=float, default=THRESHOLD, help="the largest weight that splits the actors")
+    parser.add_argument("--gap", type=float, default=GAP, help="a search gap above this missed the actor's basin")
+    try:
+        args = parser.parse_args(argv)
+        if not (args.threshold > 0 and args.gap > 0 and math.isfinite(args.threshold) and math.isfinite(args.gap)):
+            raise RobotomError("--threshold and --gap must be positive numbers")
+        rows = load_rows(args.studies)
+        for r in rows:
+            r["weight"] = largest_weight(r["env"], r["config"], r["seed"])
+    except RobotomError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print("| world | variant | seed | largest weight | search gap | success |")
+    print("|---|---|---|---|---|---|")
+    for r in sorted(rows, key=lambda r: (r["env"], r["variant"], r["seed"])):
+        g = "" if r["gap"] is None else f"{r['gap']:.2f}"
+        print(f"| {r['env']} | {r['variant']} | {r['seed']} | {r['weight']:.1f} | {g} | {'yes' if r['success'] else 'no'} |")
+    print()
+    (la, na, ma, fa), (lb, nb, mb, fb) = summary(rows, args.threshold, args.gap)
+    print(f"| actors | runs | searches that missed (gap over {args.gap:g}) | failed runs |")
+    print("|---|---|---|---|")
+    print(f"| {la} | {na} | {ma} | {fa} |")
+    print(f"| {lb} | {nb} | {mb} | {fb} |")
+    print(f"| Fisher's exact test, two-sided | | p = {fisher_two_sided(ma, na - ma, mb, nb - mb):.2g} | "
+          f"p = {fisher_two_sided(fa, na - fa, fb, nb - fb):.2g} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
