@@ -87,3 +87,15 @@ def test_the_approach_error_counts_the_path_until_the_actor_first_nears_the_ligh
     assert got[0] == pytest.approx(1.0)
     assert got[1] == pytest.approx(prediction_error(pred, actual)[1])
     assert prediction_error(pred, actual)[0] == pytest.approx(4.0)
+
+
+def test_the_noise_floor_is_the_actors_own_mean_distance_from_a_noisy_track():
+    """A path that is the actor's own, against its track with Gaussian noise of 0.5 cm on x and y,
+    is 0.5 sqrt(pi / 2) cm away on average: the floor no model beats."""
+    from robotom.prediction import noise_floor, track_distance
+
+    rng = np.random.default_rng(3)
+    path = np.cumsum(rng.normal(size=(40, 2001, 3)), axis=1)
+    track = path + np.concatenate([rng.normal(scale=0.5, size=(40, 2001, 2)), np.zeros((40, 2001, 1))], axis=-1)
+    assert track_distance(path, track).mean() == pytest.approx(noise_floor(0.5), rel=0.01)
+    assert noise_floor(0.5) == pytest.approx(0.6267, abs=1e-4)

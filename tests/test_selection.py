@@ -176,6 +176,62 @@ def test_refits_alone_refit_the_named_class(learned_actor):
         ObserverConfig(refits=-1)
 
 
+def _noisy_smoke(world, **observer) -> RunConfig:
+    from robotom.config import observing, strategy_for
+
+    config = observing(scale_config("smoke", world.name), position_noise=0.5, positions_only=True)
+    return configure(config, strategy_for(None, config.observation, world), **observer)
+
+
+def test_refit_until_stops_refitting_once_the_fit_is_near_the_trackers_noise_floor(learned_actor):
+    """``--refit-until``: the refits done are those of ``--refits`` alone, in order, up to the first
+    that leaves the kept fit within the ratio times the noise floor; a run already there does none."""
+    from robotom.prediction import noise_floor
+
+    world = make_world("car")
+    actor, _ = learned_actor("car", 1)
+    full = pipeline.observe(world, actor, 1, _noisy_smoke(world, refits=3)).report["model_selection"]
+    scores, floor = full["bank_distance"], noise_floor(0.5)
+    assert full["candidates"] == ["network", "network#2", "network#3", "network#4"] and "refits_done" not in full
+    # the rule by hand: the kept fit after the EEA and after each refit
+    kept = ["network"]
+    for name in full["candidates"][1:]:
+        kept.append(name if selection.better(scores[name], scores[kept[-1]]) else kept[-1])
+    ratio = max(1.0, scores[kept[1]] / floor * (1 + 1e-9))  # reached by the first refit at the latest
+    done = 0 if scores[kept[0]] <= ratio * floor else 1
+    out = pipeline.observe(world, actor, 1, _noisy_smoke(world, refits=3, refit_until=ratio))
+    record = out.report["model_selection"]
+    assert record["refits_done"] == done and record["refits_asked"] == 3 and record["noise_floor_cm"] == pytest.approx(floor)
+    assert record["candidates"] == full["candidates"][: 1 + done]
+    assert record["chosen"] == kept[done]
+    for name in record["candidates"]:  # each refit done is the same search as without the rule
+        assert record["bank_distance"][name] == scores[name]
+    # far above the floor is near enough: no refit at all, and the EEA's models are kept
+    none = pipeline.observe(world, actor, 1, _noisy_smoke(world, refits=3, refit_until=1e6))
+    assert none.report["model_selection"]["refits_done"] == 0 and none.report["model_selection"]["candidates"] == ["network"]
+    plain = pipeline.observe(world, actor, 1, _noisy_smoke(world))
+    assert np.array_equal(none.eea.models, plain.eea.models)
+    # the report says how far the best model is from the floor, without the actor
+    fit = none.report["bank_fit"]
+    assert fit["noise_floor"] == pytest.approx(floor)
+    assert fit["over_noise_floor"] == pytest.approx(fit["tom_single"]["mean"] / floor)
+
+
+def test_refit_until_needs_refits_and_a_known_noise(tmp_path):
+    with pytest.raises(RobotomError, match="needs refits"):
+        ObserverConfig(refit_until=1.5)
+    with pytest.raises(RobotomError, match="at least 1"):
+        ObserverConfig(refits=2, refit_until=0.9)
+    with pytest.raises(RobotomError, match="at least 1"):
+        ObserverConfig(refits=2, refit_until=float("nan"))
+    for args in (["run", "--env", "car", "--refits", "2", "--refit-until", "1.5"],  # exact poses: no noise to compare with
+                 ["run", "--env", "car", "--refit-until", "1.5", "--position-noise", "0.5"]):
+        r = CliRunner().invoke(main, [*args, "--scale", "smoke", "--out", str(tmp_path / "out")])
+        assert r.exit_code == 2 and "refit" in r.stderr and "Traceback" not in r.output
+        assert len(r.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "out").exists()
+
+
 def test_auto_clip_fits_the_chosen_class_clipped_twin_and_keeps_it_for_a_vehicle_that_clips():
     cfg = _quick("epuck", model="auto+clip").observer
     assert cfg.model == "network" and cfg.select_models == AUTO_CLASSES and cfg.select_clipped

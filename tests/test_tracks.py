@@ -202,6 +202,10 @@ def test_fit_takes_the_trackers_accuracy_for_the_particle_smoother(tmp_path):
     assert r.exit_code == 0, r.output
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert report["config"]["observer"]["strategy"] == "oe-pf" and report["config"]["observer"]["track_noise"] == 0.4
+    # with the tracker's accuracy the fit is judged against what the data allow: 0.4 sqrt(pi / 2) cm
+    assert report["fit"]["noise_floor"] == pytest.approx(0.4 * np.sqrt(np.pi / 2))
+    assert report["fit"]["over_noise_floor"] == pytest.approx(report["fit"]["tom_single"]["mean"] / report["fit"]["noise_floor"])
+    assert "noise floor" in r.stderr and "times as far" in r.stderr
     r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(p), "--track-noise", "0", "--out", str(tmp_path / "o2")])
     assert r.exit_code == 2 and "--track-noise" in r.stderr and "Traceback" not in r.output
     assert not (tmp_path / "o2").exists()

@@ -48,6 +48,7 @@ from .cli_options import (
     exploration_names,
     LIGHT_ANGLES,
     HIDDEN,
+    REFIT_UNTIL,
     REFITS,
     MODEL,
     actor_options,
@@ -187,6 +188,16 @@ def _scores(selection: dict[str, Any]) -> str:
     return ", ".join(f"{m} {d:.2f}" if d is not None else f"{m} -" for m, d in selection["bank_distance"].items())
 
 
+def _refits_note(selection: dict[str, Any]) -> str:
+    """With ``--refit-until``: how many refits were done of those asked for, and why not the others."""
+    if "refits_done" not in selection:
+        return ""
+    done, asked = selection["refits_done"], selection["refits_asked"]
+    why = (f"; then the fit kept was within {selection['refit_until']:g} times the tracker's noise floor "
+           f"({selection['noise_floor_cm']:.2f} cm)" if done < asked else "")
+    return f" [{done} of {asked} refits done{why}]"
+
+
 def _observer_line(report: dict[str, Any]) -> str:
     """Which observer ran: its strategy and, for a model with state, its class."""
     obs = report.get("config", {}).get("observer", {})
@@ -223,7 +234,7 @@ def _summary(report: dict[str, Any], seconds: float) -> None:
                      f"the actor itself {fitted['oracle']['mean']:.2f}" + (f" (search gap {gap:.2f})" if gap is not None else ""))
     chosen = report.get("model_selection")
     if chosen is not None:
-        lines.append(f"model class chosen from the bank: {chosen['chosen']} (best model's mean distance from what the observer saw, cm: {_scores(chosen)})")
+        lines.append(f"model class chosen from the bank: {chosen['chosen']} (best model's mean distance from what the observer saw, cm: {_scores(chosen)}){_refits_note(chosen)}")
     actor = report.get("actor", {})
     pred = actor.get("predictability")
     if pred is not None:
@@ -262,6 +273,11 @@ def _configure(scale: str, env: str, world: Any, strategy: str | None = None, ob
         config = dataclasses.replace(config, exploit=dataclasses.replace(config.exploit, n_candidates=light_angles))
     config.observation.stride(world.dt, world.steps)
     actor_world(world, config.embodiment)
+    if config.observer.refit_until is not None:  # the noise it needs is known before any work, or a one-line error
+        from .pipeline import knowing_its_tracker
+        from .selection import known_noise
+
+        known_noise(knowing_its_tracker(config).observer)
     return config
 
 
@@ -306,17 +322,18 @@ def _run_into(place: Any, world: Any, scale: str, work: Any, **report: Any) -> t
 @MODEL
 @HIDDEN
 @REFITS
+@REFIT_UNTIL
 @observation_options
 @actor_options
 @LIGHT_ANGLES
-def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
+def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
     """Actor learning, then EEA, then exploitation; writes OUT/report.json."""
     from . import pipeline
 
     from .outdir import Output
 
     world = _world(env)
-    config = _configure(scale, env, world, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model, hidden=hidden, refits=refits)
+    config = _configure(scale, env, world, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model, hidden=hidden, refits=refits, refit_until=refit_until)
     with Output(out) as place:  # checked and locked before any work
         _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(place, world, scale, lambda bar: pipeline.run(world, seed, config, bar))
@@ -340,9 +357,10 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @MODEL
 @HIDDEN
 @REFITS
+@REFIT_UNTIL
 @observation_options
 @actor_options
-def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, observation: dict[str, Any], embodiment: dict[str, Any]) -> None:
+def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, observation: dict[str, Any], embodiment: dict[str, Any]) -> None:
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
@@ -352,7 +370,7 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
     world = _world(env)
     config = _configure(
         scale, env, world, strategy, observation, embodiment, trajectories=trajectories, generations=generations, metric=metric,
-        exploration=exploration, lm_iterations=iterations, model=model, hidden=hidden, refits=refits,
+        exploration=exploration, lm_iterations=iterations, model=model, hidden=hidden, refits=refits, refit_until=refit_until,
     )
     # whatever the actor writes goes to standard error, as robotom's own messages do
     with Output(out) as place, _actor_output_to_stderr():  # checked and locked before any work
@@ -444,10 +462,11 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: any of run's --model (`robotom run --help`; auto and auto+clip choose the class from the bank in each run); a name not known is an error that lists them.")
 @HIDDEN
 @REFITS
+@REFIT_UNTIL
 @observation_options
 @actor_options
 @LIGHT_ANGLES
-def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, hidden, refits, observation, embodiment, light_angles) -> None:
+def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, hidden, refits, refit_until, observation, embodiment, light_angles) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
     from .actors import identity, load_actor
@@ -457,7 +476,7 @@ def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, 
     from .provenance import code_digest
 
     world = _world(env)
-    config = _configure(scale, env, world, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, refits=refits)
+    config = _configure(scale, env, world, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, refits=refits, refit_until=refit_until)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration], model or [obs.model])
     if not strategy and not config.observation.exact:  # each class its own default (oe-pf fits only networks)
@@ -530,9 +549,10 @@ def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, 
 @MODEL
 @HIDDEN
 @REFITS
+@REFIT_UNTIL
 @click.option("--track-noise", type=FiniteFloat(min=0, min_open=True), default=None, metavar="CM",
               help="The tracker's accuracy (cm on x and y): with it --strategy oe-pf reconstructs a car's poses by particles (README: The particle smoother).")
-def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, track_noise: float | None) -> None:
+def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, track_noise: float | None) -> None:
     """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""
     from . import pipeline
     from .outdir import Output
@@ -547,7 +567,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
 
     # recorded tracks are never exact poses: the world's noisy default unless another strategy is named
     observation = {"positions_only": None if recorded.headings else True}
-    config = _configure(scale, env, world, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits,
+    config = _configure(scale, env, world, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits, refit_until=refit_until,
                         track_noise=track_noise)
     if recorded.unused:
         click.echo(f"robotom: note: {recorded.unused} of the file's {recorded.given} frames are at no step of the world "
@@ -567,10 +587,14 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
              "mean distance between free-running prediction and recorded positions (cm):"]
     for k in ("straight_line", "tom_single", "tom_ensemble"):
         lines.append(f"  {k:<14} {f[k]['mean']:8.2f}")
+    if "noise_floor" in f:  # --track-noise: what the actor itself would score, so the search can be judged
+        ratio = f["over_noise_floor"]
+        lines.append(f"  {'noise floor':<14} {f['noise_floor']:8.2f}  (the tracker's noise alone; the best model is "
+                     + (f"{ratio:.2f} times as far" if ratio is not None else "not finite") + ")")
     lines.append(f"  ({seconds:.1f} s)")
     chosen = outcome.report.get("model_selection")
     if chosen is not None:
-        lines.append(f"model class chosen: {chosen['chosen']} ({_scores(chosen)} cm)")
+        lines.append(f"model class chosen: {chosen['chosen']} ({_scores(chosen)} cm){_refits_note(chosen)}")
     click.echo("\n".join(lines), err=True)
     click.echo(f"wrote {place.path}/report.json, models/", err=True)
 

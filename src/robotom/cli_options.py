@@ -62,6 +62,7 @@ class LayerSizes(click.ParamType):
 #: thousands of weights: more than a dozen trajectories can identify)
 MAX_HIDDEN = 64
 REFITS = click.option("--refits", type=click.IntRange(min=0), default=None, help="After the EEA, fit the models' class to the final bank this many more times from fresh starts and keep the fit that follows the bank most closely (with --model auto, among the classes too): a second search, for one more observer's time each. [default: 0]")
+REFIT_UNTIL = click.option("--refit-until", type=FiniteFloat(min=1), default=None, metavar="RATIO", help="With --refits: no more refits once the kept fit follows the bank within RATIO times the tracker's noise floor (its noise sigma times sqrt(pi/2), the distance of the actor itself from the track on average), so that a run whose search reached what the data allow pays for no second search; needs the tracker's noise (--position-noise; robotom fit: --track-noise). [default: every refit]")
 HIDDEN = click.option("--hidden", type=LayerSizes(), default=None, help="The observer's models' hidden layers, e.g. 8 or 4,4 (wider models can approximate actors that are not networks of the default size, for more time per fit). [default: 4]")
 ACTOR_TIMEOUT = click.option("--actor-timeout", type=FiniteFloat(min=0, max=1e6, min_open=True), default=DEFAULT_ACTOR_TIMEOUT, show_default=True, metavar="S", help="Seconds one call of a MODULE:NAME actor may take before the run stops.")
 #: cm: how far from the origin a light, trap or start may be put (a plane of 10 km)

@@ -68,6 +68,11 @@ class ObserverConfig:
     #: more fits of ``model`` to the final bank from fresh starts, kept where one follows the bank
     #: more closely than the EEA's models (and the other classes'): a second search (``--refits``)
     refits: int = 0
+    #: with ``refits``: no more refits once the kept fit follows the bank within this many times the
+    #: tracker's noise floor (:func:`robotom.prediction.noise_floor` of ``track_noise``, which must be
+    #: known): a run whose search reached what the data allow pays for no second search; None: every
+    #: refit (``--refit-until``)
+    refit_until: float | None = None
     #: after the class is chosen (``select_models``, ``refits``), fit its clipped twin (linear outputs
     #: clipped at the motors' limits: ``network`` -> ``clip``, ``lag`` -> ``clip+lag``) to the final
     #: bank too, and keep it by the same rule (:mod:`robotom.selection`; ``--model auto+clip``)
@@ -94,6 +99,11 @@ class ObserverConfig:
             raise RobotomError(f"track_noise must be a positive number of cm, or None (got {self.track_noise!r})")
         if self.refits < 0:
             raise RobotomError("refits must be at least 0")
+        if self.refit_until is not None:
+            if not (isinstance(self.refit_until, (int, float)) and 1 <= self.refit_until < float("inf")):
+                raise RobotomError(f"refit_until must be a number of at least 1 (times the tracker's noise floor), or None (got {self.refit_until!r})")
+            if self.refits < 1:
+                raise RobotomError("refit_until says when to stop refitting: it needs refits (--refits N)")
         if self.exploration not in EXPLORATIONS:
             raise RobotomError(f"unknown exploration {self.exploration!r} (known: {', '.join(EXPLORATIONS)})")
         if self.trajectories < 1:

@@ -61,7 +61,7 @@ from .exploitation import ExploitResult, exploit, oracle_gap
 from . import runfolder
 from .observation import observe_track
 from .placement import decode, random_placements, scene_generator
-from .prediction import APPROACH_RADIUS, approach_error, ensemble_mean, ensemble_spread, mean_step_length, prediction_error, straight_line, track_distance
+from .prediction import APPROACH_RADIUS, approach_error, ensemble_mean, ensemble_spread, mean_step_length, noise_floor, prediction_error, straight_line, track_distance
 from .rollout import rollout
 from .worlds.base import Scene, World
 from .progress import Progress
@@ -450,7 +450,8 @@ def observe(
 
 
 def fit_errors(
-    world: World, result: EEAResult, scene: Scene, tracks: np.ndarray, oracle: np.ndarray | None = None
+    world: World, result: EEAResult, scene: Scene, tracks: np.ndarray, oracle: np.ndarray | None = None,
+    noise: float | None = None,
 ) -> dict[str, Any]:
     """How well the models reproduce the tracks: per trajectory, the mean distance (cm) between
     the free-running prediction and every reported position after the start.
@@ -463,7 +464,12 @@ def fit_errors(
     the actor's basin, or, for an actor outside the observer's model class (a hand-written
     vehicle), the class cannot follow it that closely; a model near it with a large held-out
     error is one the bank does not tell apart from the actor (README, "Search or
-    information")."""
+    information").
+
+    With ``noise``, the tracker's noise (cm on x and y) as the observer knows it, ``noise_floor``
+    is the distance the actor itself would have on average (:func:`robotom.prediction.noise_floor`)
+    and ``over_noise_floor`` the best model's over it: the search gap as far as it can be told
+    without the actor (recorded tracks, ``robotom fit --track-noise``)."""
     pred = rollout(world, result.ensemble, result.layers, scene)
     sle = straight_line(scene, world.steps, mean_step_length(tracks, max(1, world.steps // 10)))
     out: dict[str, Any] = {}
@@ -476,6 +482,9 @@ def fit_errors(
     if oracle is not None:
         floor = out["oracle"]["mean"]
         out["search_gap"] = out["tom_single"]["mean"] / floor if floor > 0 else None
+    if noise is not None:
+        out["noise_floor"] = noise_floor(noise)
+        out["over_noise_floor"] = _finite_or_none(out["tom_single"]["mean"] / out["noise_floor"])
     return out
 
 
@@ -483,7 +492,8 @@ def bank_fit(world: World, actor: Actor, result: EEAResult, config: RunConfig) -
     """:func:`fit_errors` on the bank the observer saw, beside the actor itself (in its own
     body, without actuator noise, as exploitation's oracle): ``report.json``'s ``bank_fit``."""
     body = actor_world(world, config.embodiment, exact=True)
-    return fit_errors(world, result, result.scene, result.trajectories, oracle=observe_actor(body, actor, result.scene))
+    return fit_errors(world, result, result.scene, result.trajectories, oracle=observe_actor(body, actor, result.scene),
+                      noise=config.observer.track_noise)
 
 
 def fit(
@@ -524,7 +534,7 @@ def fit(
         "headings": recorded.headings,
         "headings_used": recorded.headings and config.observer.search.fits_headings(config.observer),
     }
-    report["fit"] = fit_errors(world, result, recorded.scene, recorded.tracks)
+    report["fit"] = fit_errors(world, result, recorded.scene, recorded.tracks, noise=config.observer.track_noise)
     if result.selection is not None:
         report["model_selection"] = result.selection
     report["history"] = result.history

@@ -24,6 +24,15 @@ import numpy as np
 from .worlds.base import Scene
 
 
+def noise_floor(sigma: float) -> float:
+    """The mean distance (cm) of the actor's own path from a track with Gaussian noise of ``sigma``
+    cm on x and y: the mean of a Rayleigh distribution, ``sigma sqrt(pi / 2)``. No model follows
+    such a track more closely on average, so a model's :func:`track_distance` over it says how far
+    its search is from what the data allow without knowing the actor (README, "Search or
+    information")."""
+    return float(sigma) * float(np.sqrt(np.pi / 2.0))
+
+
 def ensemble_mean(pred: np.ndarray) -> np.ndarray:
     """Mean (x, y) of members ``(M, K, T + 1, >=2)`` -> ``(K, T + 1, 2)``."""
     return pred[..., :2].mean(axis=0)

@@ -28,6 +28,15 @@ linear outputs clipped at the motors' limits: :mod:`robotom.controller`,
 the same rule: a hand-written vehicle that clips its commands is held by
 the twin exactly, a learned actor's arctan outputs by the arctan class.
 
+With :attr:`~robotom.observer_config.ObserverConfig.refits` the EEA's class
+is fitted to the final bank that many more times from fresh starts (a
+second search), and with
+:attr:`~robotom.observer_config.ObserverConfig.refit_until` (``--refit-until``)
+no more once the fit kept follows the bank within that many times the
+tracker's noise floor (:func:`robotom.prediction.noise_floor`: the actor's
+own distance from a track of known Gaussian noise, on average), so that a
+run whose first search reached what the data allow pays for no second one.
+
 The extra fits cost one observer's estimation each: ``auto`` takes about
 three times the plain network's time, ``auto+clip`` four. Nothing of the EEA changes (its
 lights, its trajectories, its history); the chosen class's models replace
@@ -44,7 +53,8 @@ import numpy as np
 
 from .eea import EEAResult, Hook, Replay
 from .observer_config import ObserverConfig
-from .prediction import track_distance
+from .errors import RobotomError
+from .prediction import noise_floor, track_distance
 from .rollout import rollout
 from .worlds.base import World
 
@@ -93,6 +103,15 @@ def better(candidate: float, chosen: float) -> bool:
     )
 
 
+def known_noise(config: ObserverConfig) -> float:
+    """The tracker's noise (cm) ``refit_until`` measures the fits against; a one-line error where
+    the observer does not know it (exact poses, or recorded tracks without ``--track-noise``)."""
+    if config.track_noise is None:
+        raise RobotomError("--refit-until compares the fit with the tracker's noise, which this observer does not know "
+                           "(simulate it with --position-noise, or give robotom fit --track-noise)")
+    return float(config.track_noise)
+
+
 def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: np.random.Generator,
                  progress: Callable[[str, int, int], None] | None = None) -> EEAResult:
     """The EEA's ``result`` with the models of the class that follows its bank most closely, among
@@ -109,14 +128,24 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
         scores[model] = bank_distance(world, fits[model])
     # the refits (``refits``): the EEA's class again from fresh starts, named "network#2", "network#3", ...
     # (their generators spawned after the classes', so the classes' fits do not depend on them)
-    refits = [f"{config.model}#{i + 2}" for i in range(config.refits)]
-    for name, child in zip(refits, rng.spawn(len(refits))):
-        fits[name] = fit_class(world, config, result, config.model, child, progress)
-        scores[name] = bank_distance(world, fits[name])
+    # With ``refit_until``, no refit once the fit kept so far follows the bank within that many
+    # times the tracker's noise floor (each refit's generator is spawned all the same, so a refit
+    # done is the same refit whether or not later ones are skipped).
+    target = None if config.refit_until is None else config.refit_until * noise_floor(known_noise(config))
     chosen = config.model
-    for model in [*others, *refits]:
+    for model in others:
         if better(scores[model], scores[chosen]):
             chosen = model
+    names = [f"{config.model}#{i + 2}" for i in range(config.refits)]
+    refits: list[str] = []
+    for name, child in zip(names, rng.spawn(len(names))):
+        if target is not None and scores[chosen] <= target:
+            break
+        fits[name] = fit_class(world, config, result, config.model, child, progress)
+        scores[name] = bank_distance(world, fits[name])
+        refits.append(name)
+        if better(scores[name], scores[chosen]):
+            chosen = name
     candidates = [*dict.fromkeys([config.model, *config.select_models]), *refits]
     if config.select_clipped:  # the chosen class's clipped twin, from a generator spawned after the others'
         twin = clipped_twin(chosen.split("#")[0])
@@ -132,6 +161,9 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
         "margin": MARGIN,
         "margin_cm": MARGIN_CM,
     }
+    if target is not None:  # how many of the refits asked for were done, and why the others were not
+        record.update(refits_done=len(refits), refits_asked=config.refits, refit_until=config.refit_until,
+                      noise_floor_cm=noise_floor(known_noise(config)))
     if chosen == config.model:
         return dataclasses.replace(result, selection=record)
     pick = fits[chosen]
