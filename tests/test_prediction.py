@@ -91,7 +91,7 @@ def test_the_approach_error_counts_the_path_until_the_actor_first_nears_the_ligh
 
 def test_the_noise_floor_is_the_actors_own_mean_distance_from_a_noisy_track():
     """A path that is the actor's own, against its track with Gaussian noise of 0.5 cm on x and y,
-    is 0.5 sqrt(pi / 2) cm away on average: the floor no model beats."""
+    is 0.5 sqrt(pi / 2) cm away on average: about as close as a model of it can follow the track."""
     from robotom.prediction import noise_floor, track_distance
 
     rng = np.random.default_rng(3)

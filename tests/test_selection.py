@@ -197,8 +197,12 @@ def test_refit_until_stops_refitting_once_the_fit_is_near_the_trackers_noise_flo
     kept = ["network"]
     for name in full["candidates"][1:]:
         kept.append(name if selection.better(scores[name], scores[kept[-1]]) else kept[-1])
-    ratio = max(1.0, scores[kept[1]] / floor * (1 + 1e-9))  # reached by the first refit at the latest
-    done = 0 if scores[kept[0]] <= ratio * floor else 1
+    assert scores["network"] > 1.1 * floor  # the EEA's fit of this smoke run is not at the floor: refits are due
+    # a ratio that the first refit to improve on the EEA's fit reaches (every refit, where none does)
+    improved = [k for k in (1, 2, 3) if kept[k] != "network"]
+    done = improved[0] if improved else 3
+    ratio = (max(scores[kept[done]], floor) * (1 + 1e-9) if improved else scores["network"] * (1 - 1e-6)) / floor
+    assert ratio >= 1 and done >= 1
     out = pipeline.observe(world, actor, 1, _noisy_smoke(world, refits=3, refit_until=ratio))
     record = out.report["model_selection"]
     assert record["refits_done"] == done and record["refits_asked"] == 3 and record["noise_floor_cm"] == pytest.approx(floor)
@@ -224,8 +228,19 @@ def test_refit_until_needs_refits_and_a_known_noise(tmp_path):
         ObserverConfig(refits=2, refit_until=0.9)
     with pytest.raises(RobotomError, match="at least 1"):
         ObserverConfig(refits=2, refit_until=float("nan"))
+    with pytest.raises(RobotomError, match="at least 1"):
+        ObserverConfig(refits=2, refit_until=True)
+    # the library refuses before any work too, where the noise is not known (exact poses)
+    world = make_world("car")
+    config = configure(scale_config("smoke", "car"), refits=1, refit_until=1.5)
+    with pytest.raises(RobotomError, match="does not know"):
+        pipeline.run(world, 0, config, progress=lambda *a: pytest.fail("work began"))
+    tracks = tmp_path / "tracks.csv"
+    tracks.write_text("trajectory,t,x,y,light_x,light_y\n" + "".join(f"0,{i / 10:g},{i},0,30,0\n" for i in range(6)))
     for args in (["run", "--env", "car", "--refits", "2", "--refit-until", "1.5"],  # exact poses: no noise to compare with
-                 ["run", "--env", "car", "--refit-until", "1.5", "--position-noise", "0.5"]):
+                 ["run", "--env", "car", "--refit-until", "1.5", "--position-noise", "0.5"],
+                 ["observe", "--env", "car", "--actor", "robotom.braitenberg:car_seeker", "--refits", "1", "--refit-until", "1.5"],
+                 ["fit", "--env", "car", "--tracks", str(tracks), "--refits", "1", "--refit-until", "1.5"]):  # no --track-noise
         r = CliRunner().invoke(main, [*args, "--scale", "smoke", "--out", str(tmp_path / "out")])
         assert r.exit_code == 2 and "refit" in r.stderr and "Traceback" not in r.output
         assert len(r.stderr.strip().splitlines()) == 1

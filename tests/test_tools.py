@@ -101,7 +101,7 @@ def test_joint_optimum_scores_every_fit_and_the_output_error_keeps_the_actor(cap
 def test_actor_weights_fisher_test_gives_the_textbook_values():
     aw = _load("actor_weights")
     assert aw.fisher_two_sided(3, 1, 1, 3) == pytest.approx(0.4857, abs=1e-4)  # Fisher's tea tasting
-    assert aw.fisher_two_sided(13, 3, 4, 20) == pytest.approx(7.375e-5, rel=1e-3)
+    assert aw.fisher_two_sided(13, 3, 4, 20) == pytest.approx(7.375e-5, rel=1e-3)  # scipy.stats.fisher_exact's
     assert aw.fisher_two_sided(1, 0, 0, 1) == pytest.approx(1.0) and aw.fisher_two_sided(2, 2, 2, 2) == pytest.approx(1.0)
 
 
@@ -140,6 +140,7 @@ def test_actor_weights_splits_a_studys_runs_by_their_actors_largest_weight(tmp_p
         above, at_most = at_most, above
     assert f"| largest weight above {threshold:g} | {above[0]} | {above[1]} | {above[2]} |" in out
     assert f"| largest weight at most {threshold:g} | {at_most[0]} | {at_most[1]} | {at_most[2]} |" in out
+    assert "| Fisher's exact test, two-sided | | p = 1 | p = 1 |" in out  # one run a side tells nothing
 
 
 @pytest.mark.parametrize("content, message", [
@@ -149,6 +150,26 @@ def test_actor_weights_splits_a_studys_runs_by_their_actors_largest_weight(tmp_p
 def test_actor_weights_refuses_a_file_that_is_not_a_study_in_one_line(tmp_path, capsys, content, message):
     bad = tmp_path / "study.json"
     bad.write_text(content)
+    assert _load("actor_weights").main([str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("rows, message", [
+    ('[{"seed": 0, "search_gap": null, "success": true}]', "no finite search gap"),  # a study on exact poses
+    ('[{"seed": "x", "search_gap": 1.0, "success": true}]', "seed is not"),
+    ('[{"seed": 0, "search_gap": 1.0, "success": "false"}]', "success is not"),
+    ('[{"seed": 0, "search_gap": 1.0, "success": true}, {"seed": 0, "search_gap": 2.0, "success": true}]', "give each actor once"),
+    ('7', "rows are not a list"),
+])
+def test_actor_weights_refuses_malformed_or_doubled_runs_in_one_line(tmp_path, capsys, rows, message):
+    import json
+
+    from robotom.config import scale_config
+
+    bad = tmp_path / "study.json"
+    bad.write_text('{"env": "car", "actor": null, "config": ' + json.dumps(scale_config("smoke", "car").to_dict())
+                   + ', "rows": ' + rows + "}")
     assert _load("actor_weights").main([str(bad)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1

@@ -55,24 +55,48 @@ def fisher_two_sided(a: int, b: int, c: int, d: int) -> float:
     return min(1.0, sum(q for q in (p(x) for x in range(lo, hi + 1)) if q <= here * (1 + 1e-9)))
 
 
+def _run(path: str, r: Any) -> tuple[int, float, bool, str]:
+    """One run's seed, search gap and success (and its variant), or a :class:`RobotomError` naming
+    the file: a seed is an integer, a success true or false, a gap a finite number (a run on exact
+    poses has none, and this compares searches of a camera's track)."""
+    if not isinstance(r, dict):
+        raise RobotomError(f"{path}: a run that is not an object")
+    seed, gap, success = r.get("seed"), r.get("search_gap"), r.get("success")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise RobotomError(f"{path}: a run whose seed is not a non-negative integer ({seed!r})")
+    if not isinstance(success, bool):
+        raise RobotomError(f"{path}: seed {seed}: its success is not true or false ({success!r})")
+    if isinstance(gap, bool) or not isinstance(gap, (int, float)) or not math.isfinite(gap):
+        raise RobotomError(f"{path}: seed {seed}: no finite search gap ({gap!r}; a study on exact poses has none)")
+    return seed, float(gap), success, str(r.get("variant", ""))
+
+
 def load_rows(paths: list[str]) -> list[dict[str, Any]]:
     """Every run of the studies ``paths``, each with its study's world and configuration; a
-    file that is not a study of learned actors is a :class:`RobotomError`."""
-    rows = []
+    file that is not a study of learned actors seen with noise, or an actor counted twice (two
+    variants, or two files of the same seeds), is a :class:`RobotomError`."""
+    rows: list[dict[str, Any]] = []
+    seen: dict[tuple[str, int], str] = {}
     for path in paths:
         try:
             study = json.loads(Path(path).read_text())
             env, runs = study["env"], study["rows"]
             config = RunConfig.from_dict(study["config"])
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
             raise RobotomError(f"{path}: not a study.json that robotom study wrote ({exc})") from None
+        except RobotomError as exc:
+            raise RobotomError(f"{path}: {exc}") from None
+        if not isinstance(runs, list) or not isinstance(env, str):
+            raise RobotomError(f"{path}: not a study.json that robotom study wrote (its rows are not a list)")
         if study.get("actor") is not None:
             raise RobotomError(f"{path}: its actor is {study['actor']}, not the learned actors this compares")
         for r in runs:
-            if not isinstance(r, dict) or not {"seed", "search_gap", "success"} <= r.keys():
-                raise RobotomError(f"{path}: a run without its seed, search gap and success")
-            rows.append({"env": env, "config": config, "seed": int(r["seed"]), "variant": r.get("variant", ""),
-                         "gap": r["search_gap"], "success": bool(r["success"])})
+            seed, gap, success, variant = _run(path, r)
+            if (env, seed) in seen:  # the same actor twice would count twice in the test
+                raise RobotomError(f"{path}: the actor of {env} seed {seed} is also in {seen[env, seed]}: "
+                                   "give each actor once (one variant, seeds that do not overlap)")
+            seen[env, seed] = path
+            rows.append({"env": env, "config": config, "seed": seed, "variant": variant, "gap": gap, "success": success})
     if not rows:
         raise RobotomError("no runs in the studies given")
     return rows
@@ -91,7 +115,7 @@ def summary(rows: list[dict[str, Any]], threshold: float, gap: float) -> list[tu
     out = []
     for label, side in ((f"largest weight above {threshold:g}", [r for r in rows if r["weight"] > threshold]),
                         (f"largest weight at most {threshold:g}", [r for r in rows if r["weight"] <= threshold])):
-        missed = sum(1 for r in side if r["gap"] is not None and r["gap"] > gap)
+        missed = sum(1 for r in side if r["gap"] > gap)
         out.append((label, len(side), missed, sum(1 for r in side if not r["success"])))
     return out
 
@@ -114,8 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     print("| world | variant | seed | largest weight | search gap | success |")
     print("|---|---|---|---|---|---|")
     for r in sorted(rows, key=lambda r: (r["env"], r["variant"], r["seed"])):
-        g = "" if r["gap"] is None else f"{r['gap']:.2f}"
-        print(f"| {r['env']} | {r['variant']} | {r['seed']} | {r['weight']:.1f} | {g} | {'yes' if r['success'] else 'no'} |")
+        print(f"| {r['env']} | {r['variant']} | {r['seed']} | {r['weight']:.1f} | {r['gap']:.2f} | {'yes' if r['success'] else 'no'} |")
     print()
     (la, na, ma, fa), (lb, nb, mb, fb) = summary(rows, args.threshold, args.gap)
     print(f"| actors | runs | searches that missed (gap over {args.gap:g}) | failed runs |")

@@ -273,11 +273,9 @@ def _configure(scale: str, env: str, world: Any, strategy: str | None = None, ob
         config = dataclasses.replace(config, exploit=dataclasses.replace(config.exploit, n_candidates=light_angles))
     config.observation.stride(world.dt, world.steps)
     actor_world(world, config.embodiment)
-    if config.observer.refit_until is not None:  # the noise it needs is known before any work, or a one-line error
-        from .pipeline import knowing_its_tracker
-        from .selection import known_noise
+    from .pipeline import knowing_its_tracker, refits_checked
 
-        known_noise(knowing_its_tracker(config).observer)
+    refits_checked(knowing_its_tracker(config))  # before the output folder is made
     return config
 
 

@@ -100,7 +100,7 @@ class ObserverConfig:
         if self.refits < 0:
             raise RobotomError("refits must be at least 0")
         if self.refit_until is not None:
-            if not (isinstance(self.refit_until, (int, float)) and 1 <= self.refit_until < float("inf")):
+            if isinstance(self.refit_until, bool) or not (isinstance(self.refit_until, (int, float)) and 1 <= self.refit_until < float("inf")):
                 raise RobotomError(f"refit_until must be a number of at least 1 (times the tracker's noise floor), or None (got {self.refit_until!r})")
             if self.refits < 1:
                 raise RobotomError("refit_until says when to stop refitting: it needs refits (--refits N)")

@@ -275,6 +275,7 @@ def observer_phase(
     ``checkpoint``), then progress, then any ``hooks`` given.
     """
     config = knowing_its_tracker(config)  # first: the checkpoint's context says what the observer assumes
+    refits_checked(config)
     chain: list[Hook] = [HeldoutHook(*heldout)]
     if checkpoint is not None:
         # how and where the actor lives, which actor it is, and the code that runs it (a checkpoint
@@ -288,6 +289,15 @@ def observer_phase(
     result = Observer(world, config.observer).run(lambda s: see(s, act(s)), rng, chain)
     result = choose_class(world, config, result, selection_rng, progress)
     return result, heldout_errors(world, result, *heldout, exact=config.observation.exact)
+
+
+def refits_checked(config: RunConfig) -> None:
+    """A one-line error, before any work, where ``refit_until`` needs a tracker's noise the observer
+    does not know (:func:`robotom.selection.known_noise`)."""
+    if config.observer.refit_until is not None:
+        from .selection import known_noise
+
+        known_noise(config.observer)
 
 
 def knowing_its_tracker(config: RunConfig) -> RunConfig:
@@ -401,6 +411,7 @@ def run(
     resumes from it (:class:`robotom.checkpoint.Checkpoint`).
     """
     config = knowing_its_tracker(config)  # the report says what the observer assumed
+    refits_checked(config)
     gens = generators(seed)
     actor, actor_record = actor_phase(world, config, gens["actor"], progress)
     held = heldout_phase(world, actor, config, gens["heldout"])
@@ -432,6 +443,7 @@ def observe(
 ) -> Outcome:
     """EEA against a given actor, with held-out prediction errors."""
     config = knowing_its_tracker(config)  # the report says what the observer assumed
+    refits_checked(config)
     gens = generators(seed)
     held = heldout_phase(world, actor, config, gens["heldout"])
     result, held_errors = observer_phase(
@@ -517,6 +529,7 @@ def fit(
 
     from .eea import Replay
 
+    refits_checked(config)
     world = dataclasses.replace(world, steps=recorded.steps)
     gens = generators(seed)
     hooks: list[Hook] = [ProgressHook(progress)] if progress is not None else []

@@ -26,10 +26,10 @@ from .worlds.base import Scene
 
 def noise_floor(sigma: float) -> float:
     """The mean distance (cm) of the actor's own path from a track with Gaussian noise of ``sigma``
-    cm on x and y: the mean of a Rayleigh distribution, ``sigma sqrt(pi / 2)``. No model follows
-    such a track more closely on average, so a model's :func:`track_distance` over it says how far
-    its search is from what the data allow without knowing the actor (README, "Search or
-    information")."""
+    cm on x and y: the mean of a Rayleigh distribution, ``sigma sqrt(pi / 2)``. A model of the
+    actor's class follows such a track about that closely at best (one fitted to the noise itself
+    comes a little under it), so a model's :func:`track_distance` over it says how far its search
+    is from what the data allow without knowing the actor (README, "Search or information")."""
     return float(sigma) * float(np.sqrt(np.pi / 2.0))
 
 
