@@ -131,7 +131,8 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
     # With ``refit_until``, no refit once the fit kept so far follows the bank within that many
     # times the tracker's noise floor (each refit's generator is spawned all the same, so a refit
     # done is the same refit whether or not later ones are skipped).
-    target = None if config.refit_until is None else config.refit_until * noise_floor(known_noise(config))
+    floor = None if config.refit_until is None else noise_floor(known_noise(config))
+    target = None if floor is None else config.refit_until * floor
     chosen = config.model
     for model in others:
         if better(scores[model], scores[chosen]):
@@ -161,9 +162,9 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
         "margin": MARGIN,
         "margin_cm": MARGIN_CM,
     }
-    if target is not None:  # how many of the refits asked for were done, and why the others were not
+    if floor is not None:  # how many of the refits asked for were done, and why the others were not
         record.update(refits_done=len(refits), refits_asked=config.refits, refit_until=config.refit_until,
-                      noise_floor_cm=noise_floor(known_noise(config)))
+                      noise_floor_cm=floor)
     if chosen == config.model:
         return dataclasses.replace(result, selection=record)
     pick = fits[chosen]
