@@ -165,12 +165,8 @@ def test_actor_weights_refuses_a_file_that_is_not_a_study_in_one_line(tmp_path, 
 def test_actor_weights_refuses_malformed_or_doubled_runs_in_one_line(tmp_path, capsys, rows, message):
     import json
 
-    from robotom.config import scale_config
-
-    bad = tmp_path / "study.json"
-    bad.write_text('{"env": "car", "actor": null, "config": ' + json.dumps(scale_config("smoke", "car").to_dict())
-                   + ', "rows": ' + rows + "}")
-    assert _load("actor_weights").main([str(bad)]) == 2
+    bad = _study_file(tmp_path / "study.json", json.loads(rows))
+    assert _load("actor_weights").main([bad]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
 
