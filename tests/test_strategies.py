@@ -16,6 +16,7 @@ from robotom.placement import decode, random_placements
 from robotom.rollout import bank_distance, rollout
 from robotom.strategies import STRATEGIES, Bank, Strategy, get_strategy, register_strategy, strategy_names
 from robotom.worlds import make_world
+from robotom.worlds.base import Scene
 
 from killing import KillAfter, Killed
 
@@ -89,7 +90,7 @@ def observe_fn(actor):
 
 
 def test_registry_lists_the_builtins_and_the_users_strategy():
-    assert {"lm", "oe", "oe-warm", "oe-steps", "oe-eiv", "oe-pf", "paper", "islands", "restarts", "cmaes", "hillclimb"} <= set(strategy_names())
+    assert {"lm", "oe", "oe-warm", "oe-steps", "oe-eiv", "oe-pf", "oe-shrink", "paper", "islands", "restarts", "cmaes", "hillclimb"} <= set(strategy_names())
     assert strategy_names()[0] == "lm"
     assert get_strategy("hillclimb") is STRATEGIES["hillclimb"]
     with pytest.raises(RobotomError, match="unknown strategy 'nope'"):
@@ -203,6 +204,71 @@ def test_oe_races_its_starts_and_halves_them_at_each_stage(actor):
     for _ in range(3):
         one = alone.estimate(one, bank, rng, budget=3)
     assert min(s.fitness for s in islands[:2]) <= min(s.fitness for s in one)
+
+
+def test_the_ridge_falls_with_the_bank_and_counts_only_reported_frames():
+    from robotom.strategies.oe import RIDGE_DECAY, RIDGE_UNTIL, ridge_weight
+
+    def bank(k, steps=20, every=1):
+        traj = np.zeros((k, steps + 1, 3))
+        traj[:, 1:][:, (np.arange(steps) % every) != every - 1] = np.nan  # reported every `every` steps
+        return Bank(Scene.make(np.zeros((k, 2))), traj)
+
+    assert ridge_weight(10.0, bank(1), 20) == pytest.approx(10.0 * 20 / 200)
+    assert ridge_weight(10.0, bank(1), 10) == pytest.approx(10.0 * 10 / 200)  # the horizon's frames only
+    assert ridge_weight(10.0, bank(1, every=4), 20) == pytest.approx(10.0 * 5 / 200)  # reported frames only
+    assert ridge_weight(10.0, bank(3), 20) == pytest.approx(10.0 * RIDGE_DECAY**2 * 3 * 20 / 200)
+    assert ridge_weight(10.0, bank(RIDGE_UNTIL - 1), 20) > 0
+    assert ridge_weight(10.0, bank(RIDGE_UNTIL), 20) == 0.0 and ridge_weight(0.0, bank(1), 20) == 0.0
+
+
+def test_the_ridged_residuals_jacobian_is_theirs():
+    from robotom.strategies.oe import with_ridge
+
+    a = np.random.default_rng(0).standard_normal((7, 3))
+    res = lambda p: np.sin(p @ a.T)  # (P, 7)
+    jac = lambda p: (res(p), np.cos(p @ a.T)[:, :, None] * a[None])
+    r, j = with_ridge(res, jac, 0.3)
+    p = np.random.default_rng(1).standard_normal((2, 3))
+    got_r, got_j = j(p)
+    np.testing.assert_array_equal(got_r, r(p))
+    assert r(p).shape == (2, 10)
+    np.testing.assert_allclose(np.einsum("pr,pr->p", r(p), r(p)), np.einsum("pr,pr->p", res(p), res(p)) + 0.3 * (p**2).sum(1))
+    h = 1e-6
+    diffs = np.stack([(r(p + h * np.eye(3)[i]) - r(p)) / h for i in range(3)], axis=-1)
+    np.testing.assert_allclose(got_j, diffs, atol=1e-5)
+    assert with_ridge(res, None, 0.3)[1] is None
+
+
+def test_oe_shrink_keeps_the_race_small_while_the_bank_is_and_is_oe_pf_once_it_has_grown(actor):
+    """``oe-shrink``'s race ends a phase with smaller weights than ``oe-pf``'s from the same islands
+    on a small noisy bank, its starts still ranked by their bank distance; on a bank of
+    RIDGE_UNTIL trajectories the two are the same, bit for bit."""
+    from robotom.strategies.oe import RIDGE_UNTIL
+
+    world = make_world(WORLD)
+    rng = np.random.default_rng(5)
+    scene = decode(world, random_placements(world, RIDGE_UNTIL, rng))
+    traj = observe_fn(actor)(scene)
+    traj[:, 1:, :2] += 0.5 * rng.standard_normal(traj[:, 1:, :2].shape)
+    traj[:, 1:, 2] = np.nan  # positions only
+    ends = {}
+    for name in ("oe-pf", "oe-shrink"):
+        cfg = dataclasses.replace(small_config(name), oe_starts=8, islands=2, n_models=2, track_noise=0.5)
+        obs = Observer(world, cfg)
+        for k in (2, RIDGE_UNTIL):
+            # the same islands, in their fourth phase (the whole path's horizon), for both strategies
+            islands = [dataclasses.replace(obs.init_island(np.random.default_rng(i)), phases=3) for i in range(2)]
+            ends[name, k] = obs.estimate(islands, Bank(scene.subset(slice(k)), traj[:k]), np.random.default_rng(0), budget=6)
+    for k in (2, RIDGE_UNTIL):
+        for s in ends["oe-shrink", k]:
+            np.testing.assert_allclose(s.fitness, bank_distance(world, s.weights[None], (2, 4, 2), scene.subset(slice(k)), traj[:k],
+                                                                "position")[0], rtol=1e-12)
+    norm = {n: np.mean([np.linalg.norm(s.weights) for s in ends[n, 2]]) for n in ("oe-pf", "oe-shrink")}
+    assert norm["oe-shrink"] < 0.8 * norm["oe-pf"]
+    for a, b in zip(ends["oe-pf", RIDGE_UNTIL], ends["oe-shrink", RIDGE_UNTIL]):
+        np.testing.assert_array_equal(a.weights, b.weights)
+        np.testing.assert_array_equal(a.pool, b.pool)
 
 
 @pytest.mark.parametrize("model, state", [("lag", [0.8, 0.8]), ("delay", [2.0])], ids=["lag", "delay"])

@@ -15,7 +15,8 @@ Built in: ``lm`` (the default), ``oe`` (output error), ``oe-warm`` (output error
 starts from the smoothed track), ``oe-steps`` (the same, with headings from
 the track's steps), ``oe-eiv`` (``oe-steps`` whose warm models are fitted by
 errors in variables, :mod:`robotom.eiv`), ``oe-pf`` (``oe-eiv`` started from the poses of
-a particle smoother over the car's kinematics, :mod:`robotom.particles`), ``paper``, ``islands``, ``restarts``, ``cmaes``.
+a particle smoother over the car's kinematics, :mod:`robotom.particles`), ``oe-shrink``
+(``oe-pf`` with a ridge on the race's weights while the bank is small), ``paper``, ``islands``, ``restarts``, ``cmaes``.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from .cmaes import CMAConfig, CMAStrategy
 from .islands import IslandsStrategy
 from .lm import LMStrategy
 from .oe import OEStrategy
-from .oe_warm import OEEIVStrategy, OEPFStrategy, OEStepsStrategy, OEWarmStrategy
+from .oe_warm import OEEIVStrategy, OEPFStrategy, OEShrinkStrategy, OEStepsStrategy, OEWarmStrategy
 from .paper import PaperStrategy
 from .restarts import RestartsStrategy
 
@@ -61,7 +62,8 @@ def strategy_names() -> tuple[str, ...]:
     return tuple(STRATEGIES)
 
 
-for _s in (LMStrategy(), OEStrategy(), OEWarmStrategy(), OEStepsStrategy(), OEEIVStrategy(), OEPFStrategy(), RestartsStrategy(),
+for _s in (LMStrategy(), OEStrategy(), OEWarmStrategy(), OEStepsStrategy(), OEEIVStrategy(), OEPFStrategy(), OEShrinkStrategy(),
+           RestartsStrategy(),
            IslandsStrategy(),
            PaperStrategy(), CMAStrategy()):
     register_strategy(_s)

@@ -23,7 +23,10 @@ global optimum shows only as the horizon grows; the best start of the race
 is the island's model meanwhile. (A warm start from ``lm``'s
 one-step fit of the filled track was tried and is worse: from noisy
 positions a few millimetres apart the inferred heading is noise.) Islands are
-ranked and restarted as in ``lm``. On exact poses ``lm`` is exact and
+ranked and restarted as in ``lm``. A subclass may set :attr:`OEStrategy.ridge`:
+the race's fits then add ``lam |w|^2`` over every parameter (:func:`ridge_weight`:
+falling as the bank grows, 0 from :data:`RIDGE_UNTIL` trajectories on), and
+its starts are still ranked by the bank distance alone. On exact poses ``lm`` is exact and
 ``oe`` is not needed (a chaotic actor makes the whole path's output error
 a needle): the command line uses ``oe`` by default only when the
 observation is not exact.
@@ -45,6 +48,11 @@ from .lm import LMIsland, LMStrategy, exact_jacobians, iterate, random_starts
 
 #: horizons (fractions of the path) of a fresh island's output-error stages
 HORIZON_STAGES = (0.1, 0.25, 0.5, 1.0)
+#: a strategy's ridge on the race (:attr:`OEStrategy.ridge`) is divided by this for every trajectory
+#: the bank holds beyond the first ...
+RIDGE_DECAY = 0.5
+#: ... and is 0 once the bank holds this many (the last phases fit the output error alone)
+RIDGE_UNTIL = 9
 
 
 def _targets(bank: Bank, horizon: int) -> tuple[np.ndarray, np.ndarray]:
@@ -93,6 +101,42 @@ def output_jacobian_fn(problem: Problem, bank: Bank, horizon: int) -> JacobianFn
     return jacobian
 
 
+def ridge_weight(strength: float, bank: Bank, horizon: int) -> float:
+    """The ridge ``lam`` (cm^2 per unit weight^2) on a race's output-error fit over ``horizon`` steps
+    of ``bank``: ``strength * RIDGE_DECAY ** (K - 1) * F / 200`` for a bank of ``K`` trajectories
+    and ``F`` reported frames over the horizon, 0 from :data:`RIDGE_UNTIL` trajectories on.
+
+    At 0.5 cm of tracking noise the actor's own output error costs about ``F / 2`` cm^2 (two
+    residuals of variance 0.25 a frame), so a model whose weights have a norm of 10 pays
+    ``strength * RIDGE_DECAY ** (K - 1)`` times that in the first phase."""
+    k = len(bank)
+    if strength == 0 or k >= RIDGE_UNTIL:
+        return 0.0
+    frames = float(seen_frames(bank.traj[:, 1 : horizon + 1, :2]).sum())
+    return float(strength) * RIDGE_DECAY ** (k - 1) * frames / 200.0
+
+
+def with_ridge(residuals: Callable[[np.ndarray], np.ndarray], jacobian: JacobianFn | None,
+               lam: float) -> tuple[Callable[[np.ndarray], np.ndarray], JacobianFn | None]:
+    """``residuals`` and ``jacobian`` (``(P, R)``, ``(P, R, N)``) with ``sqrt(lam) * w`` appended for
+    every parameter ``w``: the least-squares cost gains ``lam * |w|^2``."""
+    root = float(np.sqrt(lam))
+
+    def ridged(params: np.ndarray) -> np.ndarray:
+        return np.concatenate([residuals(params), root * params], axis=1)
+
+    if jacobian is None:
+        return ridged, None
+    jac_fn = jacobian
+
+    def ridged_jacobian(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        res, jac = jac_fn(params)
+        eye = np.broadcast_to(root * np.eye(params.shape[1]), (params.shape[0], params.shape[1], params.shape[1]))
+        return np.concatenate([res, root * params], axis=1), np.concatenate([jac, eye], axis=1)
+
+    return ridged, ridged_jacobian
+
+
 @dataclass(frozen=True)
 class OEIsland(LMIsland):
     """One island of ``oe``: the starts still in its race; ``weights`` is the best of them."""
@@ -118,6 +162,8 @@ class OEStrategy(LMStrategy):
     name = "oe"
     kernels = ("rollout_jacobian",)
     description = "output error: Levenberg-Marquardt on free-running positions against the track, racing starts"
+    #: the ridge on the race's weights in the first phase (:func:`ridge_weight`); 0: none
+    ridge: float = 0.0
 
     def fits_headings(self, config: Any) -> bool:
         return False  # free-running positions against the track's, from starts of its own making
@@ -160,8 +206,11 @@ class OEStrategy(LMStrategy):
             p, d = params[idx], damping[idx]
             traced: list[float] | None = [] if trace is not None else None  # bank distances only when traced
             if budget > 0:
-                p, d, f[idx] = iterate(problem, bank, p, d, output_residual_fn(problem, bank, horizon), budget, traced,
-                                       output_jacobian_fn(problem, bank, horizon))
+                res, jac = output_residual_fn(problem, bank, horizon), output_jacobian_fn(problem, bank, horizon)
+                lam = ridge_weight(self.ridge, bank, horizon)
+                if lam > 0:  # the race ranks its starts by the bank distance all the same (iterate's f)
+                    res, jac = with_ridge(res, jac, lam)
+                p, d, f[idx] = iterate(problem, bank, p, d, res, budget, traced, jac)
             else:
                 f[idx] = finite(fit(p))
             params[idx], damping[idx] = p, d

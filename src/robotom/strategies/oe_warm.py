@@ -30,6 +30,13 @@ the exact poses in its warm fit ``oe-warm`` identifies those it otherwise
 fails on, and this reconstruction comes nearer them (README, "What a camera
 would see").
 
+``oe-shrink`` (:class:`OEShrinkStrategy`) is ``oe-pf`` whose race fits the
+output error with a ridge on the weights (:func:`robotom.strategies.oe.ridge_weight`)
+that halves with every trajectory the bank gains and is gone from the ninth:
+while the bank is small, a start cannot reach a fit of a few frames by
+growing one weight without bound, so the race commits later to an actor's
+large weights (README, "A ridge while the bank is small").
+
 ``oe-eiv`` (:class:`OEEIVStrategy`) is ``oe-steps`` whose warm models, once
 the bank holds :data:`EIV_FROM` trajectories, are fitted by errors in
 variables (:mod:`robotom.eiv`): weights and every pose together, from the
@@ -292,3 +299,13 @@ class OEPFStrategy(OEEIVStrategy):
         if kin is None or problem.config.track_noise is None:
             return super().warm_track(bank, problem)
         return particle_poses(np.asarray(bank.traj, dtype=np.float64), bank.scene.starts, kin, problem.config.track_noise)
+
+
+class OEShrinkStrategy(OEPFStrategy):
+    """``oe-pf`` whose race fits the output error with a ridge on the weights while the bank is small."""
+
+    name = "oe-shrink"
+    description = "oe-pf with a ridge on the race's weights that halves with every trajectory and is gone from the ninth"
+    #: :func:`robotom.strategies.oe.ridge_weight`'s strength: with 0.5 cm of noise a norm of 10 costs ten times
+    #: the actor's own output error in the first phase, five times in the second, ..., nothing from the ninth
+    ridge = 10.0
