@@ -458,7 +458,8 @@ def test_the_noisy_default_is_the_worlds_own_for_networks_and_oe_warm_for_state(
         # oe-pf only plain networks (Strategy.serves)
         assert strategy("my-car", *noisy, "--model", "lag") == "oe"
         assert strategy("slow-car", *noisy, "--model", "delay") == "oe-warm"
-        assert "oe-pf for car and car-trap and slow-car" in " ".join(invoke("run", "--help").output.split())
+        # (compared without whitespace: the help wraps lines at hyphens, "slow-" / "car")
+        assert "oe-pfforcarandcar-trapandslow-car" in "".join(invoke("run", "--help").output.split())
         assert json.loads(invoke("info", "--env", "my-car", "--json").output)["noisy_strategy"] == "oe"
     finally:
         WORLDS.pop("slow-car")
