@@ -209,6 +209,8 @@ def test_oe_races_its_starts_and_halves_them_at_each_stage(actor):
 def test_the_ridge_falls_with_the_bank_and_counts_only_reported_frames():
     from robotom.strategies.oe import RIDGE_DECAY, RIDGE_UNTIL, ridge_weight
 
+    assert (RIDGE_DECAY, RIDGE_UNTIL) == (0.5, 9)  # the schedule the README and oe-shrink's studies give
+
     def bank(k, steps=20, every=1):
         traj = np.zeros((k, steps + 1, 3))
         traj[:, 1:][:, (np.arange(steps) % every) != every - 1] = np.nan  # reported every `every` steps
@@ -242,8 +244,8 @@ def test_the_ridged_residuals_jacobian_is_theirs():
 
 def test_oe_shrink_keeps_the_race_small_while_the_bank_is_and_is_oe_pf_once_it_has_grown(actor):
     """``oe-shrink``'s race ends a phase with smaller weights than ``oe-pf``'s from the same islands
-    on a small noisy bank, its starts still ranked by their bank distance; on a bank of
-    RIDGE_UNTIL trajectories the two are the same, bit for bit."""
+    on a small noisy bank, its survivors still ranked by their bank distance and its warm models
+    ``oe-pf``'s; on a bank of RIDGE_UNTIL trajectories the two are the same, bit for bit."""
     from robotom.strategies.oe import RIDGE_UNTIL
 
     world = make_world(WORLD)
@@ -254,21 +256,28 @@ def test_oe_shrink_keeps_the_race_small_while_the_bank_is_and_is_oe_pf_once_it_h
     traj[:, 1:, 2] = np.nan  # positions only
     ends = {}
     for name in ("oe-pf", "oe-shrink"):
-        cfg = dataclasses.replace(small_config(name), oe_starts=8, islands=2, n_models=2, track_noise=0.5)
+        cfg = dataclasses.replace(small_config(name), oe_starts=16, islands=2, n_models=2, track_noise=0.5)
         obs = Observer(world, cfg)
         for k in (2, RIDGE_UNTIL):
-            # the same islands, in their fourth phase (the whole path's horizon), for both strategies
-            islands = [dataclasses.replace(obs.init_island(np.random.default_rng(i)), phases=3) for i in range(2)]
-            ends[name, k] = obs.estimate(islands, Bank(scene.subset(slice(k)), traj[:k]), np.random.default_rng(0), budget=6)
+            # the same islands for both strategies, in their first phase (8 of 16 starts survive it)
+            islands = [obs.init_island(np.random.default_rng(i)) for i in range(2)]
+            ends[name, k] = obs.estimate(islands, Bank(scene.subset(slice(k)), traj[:k]), np.random.default_rng(0),
+                                         budget=6)
     for k in (2, RIDGE_UNTIL):
+        sub = scene.subset(slice(k))
         for s in ends["oe-shrink", k]:
-            np.testing.assert_allclose(s.fitness, bank_distance(world, s.weights[None], (2, 4, 2), scene.subset(slice(k)), traj[:k],
-                                                                "position")[0], rtol=1e-12)
-    norm = {n: np.mean([np.linalg.norm(s.weights) for s in ends[n, 2]]) for n in ("oe-pf", "oe-shrink")}
+            assert s.pool.shape[0] == 8
+            d = bank_distance(world, s.pool, (2, 4, 2), sub, traj[:k], "position")
+            assert np.all(np.diff(d) >= 0)  # the survivors in the order of their bank distance, not of the ridged cost
+            np.testing.assert_array_equal(s.weights, s.pool[0])
+            assert s.fitness == pytest.approx(d[0], rel=1e-12)
+    for a, b in zip(ends["oe-pf", 2], ends["oe-shrink", 2]):  # the warm models' fits have no ridge
+        np.testing.assert_array_equal(a.warm, b.warm)
+    norm = {n: np.mean([np.linalg.norm(s.pool, axis=1).mean() for s in ends[n, 2]]) for n in ("oe-pf", "oe-shrink")}
     assert norm["oe-shrink"] < 0.8 * norm["oe-pf"]
     for a, b in zip(ends["oe-pf", RIDGE_UNTIL], ends["oe-shrink", RIDGE_UNTIL]):
-        np.testing.assert_array_equal(a.weights, b.weights)
         np.testing.assert_array_equal(a.pool, b.pool)
+        np.testing.assert_array_equal(a.warm, b.warm)
 
 
 @pytest.mark.parametrize("model, state", [("lag", [0.8, 0.8]), ("delay", [2.0])], ids=["lag", "delay"])

@@ -23,7 +23,7 @@ global optimum shows only as the horizon grows; the best start of the race
 is the island's model meanwhile. (A warm start from ``lm``'s
 one-step fit of the filled track was tried and is worse: from noisy
 positions a few millimetres apart the inferred heading is noise.) Islands are
-ranked and restarted as in ``lm``. A subclass may set :attr:`OEStrategy.ridge`:
+ranked and restarted as in ``lm``. A subclass may set :attr:`OEStrategy.race_ridge`:
 the race's fits then add ``lam |w|^2`` over every parameter (:func:`ridge_weight`:
 falling as the bank grows, 0 from :data:`RIDGE_UNTIL` trajectories on), and
 its starts are still ranked by the bank distance alone. On exact poses ``lm`` is exact and
@@ -48,8 +48,8 @@ from .lm import LMIsland, LMStrategy, exact_jacobians, iterate, random_starts
 
 #: horizons (fractions of the path) of a fresh island's output-error stages
 HORIZON_STAGES = (0.1, 0.25, 0.5, 1.0)
-#: a strategy's ridge on the race (:attr:`OEStrategy.ridge`) is divided by this for every trajectory
-#: the bank holds beyond the first ...
+#: a strategy's ridge on the race (:attr:`OEStrategy.race_ridge`), relative to the actor's own output
+#: error, is multiplied by this for every trajectory the bank holds beyond the first ...
 RIDGE_DECAY = 0.5
 #: ... and is 0 once the bank holds this many (the last phases fit the output error alone)
 RIDGE_UNTIL = 9
@@ -104,11 +104,13 @@ def output_jacobian_fn(problem: Problem, bank: Bank, horizon: int) -> JacobianFn
 def ridge_weight(strength: float, bank: Bank, horizon: int) -> float:
     """The ridge ``lam`` (cm^2 per unit weight^2) on a race's output-error fit over ``horizon`` steps
     of ``bank``: ``strength * RIDGE_DECAY ** (K - 1) * F / 200`` for a bank of ``K`` trajectories
-    and ``F`` reported frames over the horizon, 0 from :data:`RIDGE_UNTIL` trajectories on.
+    and ``F`` reported frames over the horizon, of all ``K`` trajectories; 0 from
+    :data:`RIDGE_UNTIL` trajectories on.
 
     At 0.5 cm of tracking noise the actor's own output error costs about ``F / 2`` cm^2 (two
     residuals of variance 0.25 a frame), so a model whose weights have a norm of 10 pays
-    ``strength * RIDGE_DECAY ** (K - 1)`` times that in the first phase."""
+    ``strength * RIDGE_DECAY ** (K - 1)`` times that with ``K`` trajectories (``strength`` times in
+    the first phase). ``F`` grows with ``K``, so it is this ratio that halves, not ``lam`` itself."""
     k = len(bank)
     if strength == 0 or k >= RIDGE_UNTIL:
         return 0.0
@@ -162,8 +164,9 @@ class OEStrategy(LMStrategy):
     name = "oe"
     kernels = ("rollout_jacobian",)
     description = "output error: Levenberg-Marquardt on free-running positions against the track, racing starts"
-    #: the ridge on the race's weights in the first phase (:func:`ridge_weight`); 0: none
-    ridge: float = 0.0
+    #: the strength of a ridge on the race's weights (:func:`ridge_weight`; not ``LMConfig.ridge``,
+    #: which keeps LM's normal equations invertible); 0: none
+    race_ridge: float = 0.0
 
     def fits_headings(self, config: Any) -> bool:
         return False  # free-running positions against the track's, from starts of its own making
@@ -207,7 +210,7 @@ class OEStrategy(LMStrategy):
             traced: list[float] | None = [] if trace is not None else None  # bank distances only when traced
             if budget > 0:
                 res, jac = output_residual_fn(problem, bank, horizon), output_jacobian_fn(problem, bank, horizon)
-                lam = ridge_weight(self.ridge, bank, horizon)
+                lam = ridge_weight(self.race_ridge, bank, horizon)
                 if lam > 0:  # the race ranks its starts by the bank distance all the same (iterate's f)
                     res, jac = with_ridge(res, jac, lam)
                 p, d, f[idx] = iterate(problem, bank, p, d, res, budget, traced, jac)

@@ -32,10 +32,13 @@ would see").
 
 ``oe-shrink`` (:class:`OEShrinkStrategy`) is ``oe-pf`` whose race fits the
 output error with a ridge on the weights (:func:`robotom.strategies.oe.ridge_weight`)
-that halves with every trajectory the bank gains and is gone from the ninth:
-while the bank is small, a start cannot reach a fit of a few frames by
-growing one weight without bound, so the race commits later to an actor's
-large weights (README, "A ridge while the bank is small").
+whose weight against the actor's own output error halves with every
+trajectory the bank gains, and which is gone from the ninth. The idea: while
+the bank is small, a start cannot reach a fit of a few frames by growing one
+weight without bound, so that the race commits later to an actor's large
+weights. Measured, it moves which runs fail, and their number only within
+chance of ``oe-pf``'s (README, "Sixty actors, and a ridge while the bank is
+small").
 
 ``oe-eiv`` (:class:`OEEIVStrategy`) is ``oe-steps`` whose warm models, once
 the bank holds :data:`EIV_FROM` trajectories, are fitted by errors in
@@ -305,7 +308,7 @@ class OEShrinkStrategy(OEPFStrategy):
     """``oe-pf`` whose race fits the output error with a ridge on the weights while the bank is small."""
 
     name = "oe-shrink"
-    description = "oe-pf with a ridge on the race's weights that halves with every trajectory and is gone from the ninth"
+    description = "oe-pf with a ridge on the race's weights, halving against the output error with every trajectory, gone from the ninth"
     #: :func:`robotom.strategies.oe.ridge_weight`'s strength: with 0.5 cm of noise a norm of 10 costs ten times
     #: the actor's own output error in the first phase, five times in the second, ..., nothing from the ninth
-    ridge = 10.0
+    race_ridge = 10.0
