@@ -114,7 +114,7 @@ def ridge_weight(strength: float, bank: Bank, horizon: int) -> float:
     k = len(bank)
     if strength == 0 or k >= RIDGE_UNTIL:
         return 0.0
-    frames = float(seen_frames(bank.traj[:, 1 : horizon + 1, :2]).sum())
+    frames = float(_targets(bank, horizon)[1].sum())  # the frames the output error compares
     return float(strength) * RIDGE_DECAY ** (k - 1) * frames / 200.0
 
 
