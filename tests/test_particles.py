@@ -155,7 +155,7 @@ def test_a_trajectorys_reconstruction_is_made_once_per_body_and_noise(monkeypatc
     kin = world.kinematics()
     made = []
     real = oe_warm.particle_track
-    monkeypatch.setattr(oe_warm, "particle_track", lambda *a: made.append(a[3]) or real(*a))
+    monkeypatch.setattr(oe_warm, "particle_track", lambda *a, **k: made.append(a[3]) or real(*a, **k))
     monkeypatch.setattr(oe_warm, "_PARTICLE_CACHE", type(oe_warm._PARTICLE_CACHE)())
     first = oe_warm.particle_poses(track, starts, kin, 0.5)
     np.testing.assert_array_equal(first, particle_track(track, starts, kin, 0.5))
@@ -165,3 +165,36 @@ def test_a_trajectorys_reconstruction_is_made_once_per_body_and_noise(monkeypatc
     other_noise = oe_warm.particle_poses(track, starts, kin, 0.1)
     other_body = oe_warm.particle_poses(track, starts, Kinematics(kin.max_step * 1.1, kin.max_turn), 0.5)
     assert len(made) == 6 and not np.array_equal(other_noise, first) and not np.array_equal(other_body, first)
+    # nor for another draw of the particles (a refit's, --redraw-particles): made once, and served again
+    redrawn = oe_warm.particle_poses(track, starts, kin, 0.5, draw=1)
+    assert len(made) == 8 and not np.array_equal(redrawn, first)
+    np.testing.assert_array_equal(redrawn, particle_track(track, starts, kin, 0.5, draw=1))
+    np.testing.assert_array_equal(oe_warm.particle_poses(track, starts, kin, 0.5, draw=1), redrawn)
+    np.testing.assert_array_equal(oe_warm.particle_poses(track, starts, kin, 0.5), first)
+    assert len(made) == 8
+
+
+def test_each_draw_of_the_particles_is_its_own_reconstruction_and_follows_the_car():
+    """``--redraw-particles``: draw 0 is the EEA's (the default), every other draw a reproducible
+    reconstruction of its own, each a path the car drives near the truth; ``oe-pf`` takes the
+    configuration's draw."""
+    world, truth, track = _filmed("car-trap", 5, 2, 0.5)
+    kin, starts = world.kinematics(), truth[:, 0]
+    draws = [particle_track(track, starts, kin, 0.5, draw=d) for d in (0, 1, 2)]
+    np.testing.assert_array_equal(draws[0], particle_track(track, starts, kin, 0.5))
+    np.testing.assert_array_equal(draws[1], particle_track(track, starts, kin, 0.5, draw=1))
+    assert not np.array_equal(draws[1], draws[0]) and not np.array_equal(draws[2], draws[1])
+    def off(xy):  # mean distance from the car's true positions, over the steps after the start
+        return float(np.hypot(*(xy[:, 1:, :2] - truth[:, 1:, :2]).reshape(-1, 2).T).mean())
+
+    for poses in draws:  # each a path the car drives, nearer its positions than the track is
+        assert _flips(poses, truth) < 0.05
+        assert off(poses) < off(track)
+    bank = Bank(Scene.make(np.array([[40.0, 0.0], [0.0, 40.0]]), starts=starts), track)
+    second = Problem(world, (4, 4, 2), ObserverConfig(strategy="oe-pf", track_noise=0.5, particle_draw=1))
+    np.testing.assert_array_equal(get_strategy("oe-pf").warm_track(bank, second), draws[1])
+    for bad in (-1, 1.5, True):
+        with pytest.raises(RobotomError, match="draw"):
+            particle_track(track, starts, kin, 0.5, draw=bad)
+        with pytest.raises(RobotomError, match="particle_draw"):
+            ObserverConfig(particle_draw=bad)

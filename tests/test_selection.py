@@ -221,6 +221,37 @@ def test_refit_until_stops_refitting_once_the_fit_is_near_the_trackers_noise_flo
     assert fit["over_noise_floor"] == pytest.approx(fit["tom_single"]["mean"] / floor)
 
 
+def test_redraw_particles_starts_each_refit_from_its_own_reconstruction(learned_actor, monkeypatch):
+    """``--redraw-particles``: the i-th refit's warm fits start from the particles' draw i (the EEA's
+    is draw 0, as is every refit's without it), so a refit is another search; the EEA is the same."""
+    world = make_world("car")
+    actor, _ = learned_actor("car", 1)
+    draws = []
+    real = selection.fit_class
+    monkeypatch.setattr(selection, "fit_class", lambda w, cfg, *a, **k: draws.append(cfg.particle_draw) or real(w, cfg, *a, **k))
+    same = pipeline.observe(world, actor, 1, _noisy_smoke(world, refits=2))
+    assert draws == [0, 0]
+    fresh = pipeline.observe(world, actor, 1, _noisy_smoke(world, refits=2, redraw_particles=True))
+    assert draws[2:] == [1, 2]
+    a, b = same.report["model_selection"], fresh.report["model_selection"]
+    assert b["redraw_particles"] is True and "redraw_particles" not in a
+    assert b["bank_distance"]["network"] == a["bank_distance"]["network"]  # the same EEA
+    assert b["bank_distance"]["network#2"] != a["bank_distance"]["network#2"]  # another search
+    assert fresh.report["config"]["observer"]["redraw_particles"] is True
+    assert fresh.report["config"]["observer"]["particle_draw"] == 0  # the run's own (the EEA's) draw
+
+
+def test_redraw_particles_needs_refits(tmp_path):
+    with pytest.raises(RobotomError, match="needs refits"):
+        ObserverConfig(redraw_particles=True)
+    with pytest.raises(RobotomError, match="true or false"):
+        ObserverConfig(refits=1, redraw_particles=1)
+    r = CliRunner().invoke(main, ["run", "--env", "car", "--position-noise", "0.5", "--redraw-particles",
+                                  "--scale", "smoke", "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2 and "refits" in r.stderr and "Traceback" not in r.output
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
 def test_refit_until_needs_refits_and_a_known_noise(tmp_path):
     with pytest.raises(RobotomError, match="needs refits"):
         ObserverConfig(refit_until=1.5)

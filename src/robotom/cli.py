@@ -49,6 +49,7 @@ from .cli_options import (
     LIGHT_ANGLES,
     HIDDEN,
     REFIT_UNTIL,
+    REDRAW_PARTICLES,
     REFITS,
     MODEL,
     actor_options,
@@ -189,13 +190,15 @@ def _scores(selection: dict[str, Any]) -> str:
 
 
 def _refits_note(selection: dict[str, Any]) -> str:
-    """With ``--refit-until``: how many refits were done of those asked for, and why not the others."""
+    """With ``--refit-until``: how many refits were done of those asked for, and why not the others;
+    with ``--redraw-particles``, that each started from its own draw of the particles."""
+    drawn = " (each from its own draw of the particles)" if selection.get("redraw_particles") else ""
     if "refits_done" not in selection:
-        return ""
+        return f" [refits{drawn}]" if drawn else ""
     done, asked = selection["refits_done"], selection["refits_asked"]
     why = (f"; then the fit kept was within {selection['refit_until']:g} times the tracker's noise floor "
            f"({selection['noise_floor_cm']:.2f} cm)" if done < asked else "")
-    return f" [{done} of {asked} refits done{why}]"
+    return f" [{done} of {asked} refits done{drawn}{why}]"
 
 
 def _observer_line(report: dict[str, Any]) -> str:
@@ -321,17 +324,18 @@ def _run_into(place: Any, world: Any, scale: str, work: Any, **report: Any) -> t
 @HIDDEN
 @REFITS
 @REFIT_UNTIL
+@REDRAW_PARTICLES
 @observation_options
 @actor_options
 @LIGHT_ANGLES
-def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
+def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, redraw_particles: bool | None, observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
     """Actor learning, then EEA, then exploitation; writes OUT/report.json."""
     from . import pipeline
 
     from .outdir import Output
 
     world = _world(env)
-    config = _configure(scale, env, world, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model, hidden=hidden, refits=refits, refit_until=refit_until)
+    config = _configure(scale, env, world, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model, hidden=hidden, refits=refits, refit_until=refit_until, redraw_particles=redraw_particles or None)
     with Output(out) as place:  # checked and locked before any work
         _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(place, world, scale, lambda bar: pipeline.run(world, seed, config, bar))
@@ -356,9 +360,10 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @HIDDEN
 @REFITS
 @REFIT_UNTIL
+@REDRAW_PARTICLES
 @observation_options
 @actor_options
-def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, observation: dict[str, Any], embodiment: dict[str, Any]) -> None:
+def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, redraw_particles: bool | None, observation: dict[str, Any], embodiment: dict[str, Any]) -> None:
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
@@ -368,7 +373,7 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
     world = _world(env)
     config = _configure(
         scale, env, world, strategy, observation, embodiment, trajectories=trajectories, generations=generations, metric=metric,
-        exploration=exploration, lm_iterations=iterations, model=model, hidden=hidden, refits=refits, refit_until=refit_until,
+        exploration=exploration, lm_iterations=iterations, model=model, hidden=hidden, refits=refits, refit_until=refit_until, redraw_particles=redraw_particles or None,
     )
     # whatever the actor writes goes to standard error, as robotom's own messages do
     with Output(out) as place, _actor_output_to_stderr():  # checked and locked before any work
@@ -461,10 +466,11 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @HIDDEN
 @REFITS
 @REFIT_UNTIL
+@REDRAW_PARTICLES
 @observation_options
 @actor_options
 @LIGHT_ANGLES
-def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, hidden, refits, refit_until, observation, embodiment, light_angles) -> None:
+def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, hidden, refits, refit_until, redraw_particles, observation, embodiment, light_angles) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
     from .actors import identity, load_actor
@@ -474,7 +480,7 @@ def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, 
     from .provenance import code_digest
 
     world = _world(env)
-    config = _configure(scale, env, world, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, refits=refits, refit_until=refit_until)
+    config = _configure(scale, env, world, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, refits=refits, refit_until=refit_until, redraw_particles=redraw_particles or None)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration], model or [obs.model])
     if not strategy and not config.observation.exact:  # each class its own default (oe-pf fits only networks)
@@ -548,9 +554,10 @@ def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, 
 @HIDDEN
 @REFITS
 @REFIT_UNTIL
+@REDRAW_PARTICLES
 @click.option("--track-noise", type=FiniteFloat(min=0, min_open=True), default=None, metavar="CM",
               help="The tracker's accuracy (cm on x and y): with it --strategy oe-pf reconstructs a car's poses by particles (README: The particle smoother).")
-def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, track_noise: float | None) -> None:
+def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, redraw_particles: bool | None, track_noise: float | None) -> None:
     """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""
     from . import pipeline
     from .outdir import Output
@@ -565,7 +572,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
 
     # recorded tracks are never exact poses: the world's noisy default unless another strategy is named
     observation = {"positions_only": None if recorded.headings else True}
-    config = _configure(scale, env, world, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits, refit_until=refit_until,
+    config = _configure(scale, env, world, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits, refit_until=refit_until, redraw_particles=redraw_particles or None,
                         track_noise=track_noise)
     if recorded.unused:
         click.echo(f"robotom: note: {recorded.unused} of the file's {recorded.given} frames are at no step of the world "

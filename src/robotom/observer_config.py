@@ -73,6 +73,14 @@ class ObserverConfig:
     #: known): a run whose search reached what the data allow pays for no second search; None: every
     #: refit (``--refit-until``)
     refit_until: float | None = None
+    #: with ``refits``: each refit's warm fits start from poses of its own draw of ``oe-pf``'s
+    #: particle smoother (the ``i``-th refit: draw ``i``; :mod:`robotom.particles`), not the EEA's:
+    #: a second search from a second reconstruction (``--redraw-particles``); the strategies without
+    #: particles, and bodies without the car's kinematics, refit as without it
+    redraw_particles: bool = False
+    #: the draw of the particle smoother's random numbers ``oe-pf``'s reconstruction takes: 0 for the
+    #: EEA; set on a refit's configuration by :func:`robotom.selection.select_class`
+    particle_draw: int = 0
     #: after the class is chosen (``select_models``, ``refits``), fit its clipped twin (linear outputs
     #: clipped at the motors' limits: ``network`` -> ``clip``, ``lag`` -> ``clip+lag``) to the final
     #: bank too, and keep it by the same rule (:mod:`robotom.selection`; ``--model auto+clip``)
@@ -104,6 +112,12 @@ class ObserverConfig:
                 raise RobotomError(f"refit_until must be a number of at least 1 (times the tracker's noise floor), or None (got {self.refit_until!r})")
             if self.refits < 1:
                 raise RobotomError("refit_until says when to stop refitting: it needs refits (--refits N)")
+        if not isinstance(self.redraw_particles, bool):
+            raise RobotomError(f"redraw_particles must be true or false (got {self.redraw_particles!r})")
+        if self.redraw_particles and self.refits < 1:
+            raise RobotomError("redraw_particles draws the particles afresh for each refit: it needs refits (--refits N)")
+        if isinstance(self.particle_draw, bool) or not isinstance(self.particle_draw, int) or self.particle_draw < 0:
+            raise RobotomError(f"particle_draw must be a whole number of at least 0 (got {self.particle_draw!r})")
         if self.exploration not in EXPLORATIONS:
             raise RobotomError(f"unknown exploration {self.exploration!r} (known: {', '.join(EXPLORATIONS)})")
         if self.trajectories < 1:

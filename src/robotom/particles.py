@@ -51,7 +51,11 @@ trajectory's own reported positions and start (:mod:`robotom.seeding`):
 the same trajectory gets the same poses in every phase, run and resumed
 run, whatever else is in the bank, and the result is a function of the
 positions alone (a reported heading, which the particles do not use,
-changes nothing).
+changes nothing). A refit with ``--redraw-particles``
+(:attr:`~robotom.observer_config.ObserverConfig.redraw_particles`) takes
+draw ``i`` of the same trajectory for its ``i``-th refit (the EEA's is
+draw 0): the reconstruction is a random draw too, and a second search that
+starts from the same poses starts from the same errors in them.
 """
 
 from __future__ import annotations
@@ -91,9 +95,11 @@ def trajectory_digest(track: np.ndarray, start: np.ndarray) -> bytes:
     return digest(np.asarray(track)[:, :2], start)
 
 
-def _generator(track: np.ndarray, start: np.ndarray) -> np.random.Generator:
-    """A generator seeded by a trajectory ``(T + 1, 3)`` and its start ``(3,)`` (:func:`trajectory_digest`)."""
-    return keyed_generator(SALT, trajectory_digest(track, start))
+def _generator(track: np.ndarray, start: np.ndarray, draw: int = 0) -> np.random.Generator:
+    """A generator seeded by a trajectory ``(T + 1, 3)`` and its start ``(3,)`` (:func:`trajectory_digest`)
+    and by ``draw``: draw 0 is the EEA's, and each other draw (a refit's, ``--redraw-particles``)
+    an independent stream of the same trajectory."""
+    return keyed_generator(SALT if draw == 0 else (SALT, draw), trajectory_digest(track, start))
 
 
 def filter_track(
@@ -155,19 +161,21 @@ def filter_track(
 
 
 def particle_track(track: np.ndarray, starts: np.ndarray, kin: Kinematics, sigma: float,
-                   particles: int = PARTICLES) -> np.ndarray:
+                   particles: int = PARTICLES, draw: int = 0) -> np.ndarray:
     """Poses ``(K, T + 1, 3)`` for a car's track ``(K, T + 1, 3)`` (unreported frames NaN, headings
     unused) from the known ``starts`` ``(K, 3)``, under tracking noise ``sigma`` cm on x and y
-    (module docstring)."""
+    (module docstring), with the random numbers of draw ``draw`` (:func:`_generator`)."""
     track = np.asarray(track, dtype=np.float64)
     starts = np.asarray(starts, dtype=np.float64)
     if track.ndim != 3 or track.shape[2] != 3 or starts.shape != (track.shape[0], 3):
         raise RobotomError("particle_track needs a (K, T + 1, 3) track and (K, 3) starts")
     if not (isinstance(sigma, (int, float)) and 0 < sigma < float("inf")):
         raise RobotomError(f"particle_track: the tracking noise must be a positive number of cm (got {sigma!r})")
+    if isinstance(draw, bool) or not isinstance(draw, (int, np.integer)) or draw < 0:
+        raise RobotomError(f"particle_track: the draw must be a whole number of at least 0 (got {draw!r})")
     out = np.empty_like(track)
     for k in range(track.shape[0]):
-        rng = _generator(track[k], starts[k])
+        rng = _generator(track[k], starts[k], int(draw))
         runs = [filter_track(track[k], starts[k], kin, float(sigma), particles, rng) for _ in range(TRIES)]
         out[k] = max(runs, key=lambda r: r[1])[0]
     return out

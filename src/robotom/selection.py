@@ -36,6 +36,10 @@ no more once the fit kept follows the bank within that many times the
 tracker's noise floor (:func:`robotom.prediction.noise_floor`: the actor's
 own distance from a track of known Gaussian noise, on average), so that a
 run whose first search reached what the data allow pays for no second one.
+With :attr:`~robotom.observer_config.ObserverConfig.redraw_particles`
+(``--redraw-particles``) the ``i``-th refit's warm fits start from the
+``i``-th draw of ``oe-pf``'s particle smoother (:mod:`robotom.particles`),
+not from the EEA's reconstruction: the poses are a random draw too.
 
 The extra fits cost one observer's estimation each: ``auto`` takes about
 three times the plain network's time, ``auto+clip`` four. Nothing of the EEA changes (its
@@ -139,10 +143,12 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
             chosen = model
     names = [f"{config.model}#{i + 2}" for i in range(config.refits)]
     refits: list[str] = []
-    for name, child in zip(names, rng.spawn(len(names))):
+    for draw, (name, child) in enumerate(zip(names, rng.spawn(len(names))), start=1):
         if target is not None and scores[chosen] <= target:
             break
-        fits[name] = fit_class(world, config, result, config.model, child, progress)
+        # with ``redraw_particles`` the draw-th refit starts its warm fits from its own draw of the particles
+        refit = dataclasses.replace(config, particle_draw=draw) if config.redraw_particles else config
+        fits[name] = fit_class(world, refit, result, config.model, child, progress)
         scores[name] = bank_distance(world, fits[name])
         refits.append(name)
         if better(scores[name], scores[chosen]):
@@ -162,6 +168,8 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
         "margin": MARGIN,
         "margin_cm": MARGIN_CM,
     }
+    if config.redraw_particles:
+        record["redraw_particles"] = True
     if floor is not None:  # how many of the refits asked for were done, and why the others were not
         record.update(refits_done=len(refits), refits_asked=config.refits, refit_until=config.refit_until,
                       noise_floor_cm=floor)

@@ -274,16 +274,16 @@ _PARTICLE_CACHE: OrderedDict[bytes, np.ndarray] = OrderedDict()
 PARTICLE_CACHE_SIZE = 4096
 
 
-def particle_poses(track: np.ndarray, starts: np.ndarray, kin: Kinematics, noise: float) -> np.ndarray:
-    """:func:`robotom.particles.particle_track`'s poses for every trajectory of ``track``, each made
-    once: the reconstruction is a function of the trajectory and the tracking ``noise`` alone, and
-    a bank grows by one trajectory a phase."""
+def particle_poses(track: np.ndarray, starts: np.ndarray, kin: Kinematics, noise: float, draw: int = 0) -> np.ndarray:
+    """:func:`robotom.particles.particle_track`'s poses (of draw ``draw``) for every trajectory of
+    ``track``, each made once: the reconstruction is a function of the trajectory, the tracking
+    ``noise`` and the draw alone, and a bank grows by one trajectory a phase."""
     out = np.empty_like(track)
     for k in range(track.shape[0]):
-        # the particles' seed names the trajectory (its positions and start); the key adds the body and noise
-        key = digest(track[k, :, :2], starts[k], [kin.max_step, kin.max_turn, noise])
+        # the particles' seed names the trajectory (its positions and start) and the draw; the key adds the body and noise
+        key = digest(track[k, :, :2], starts[k], [kin.max_step, kin.max_turn, noise, draw])
         if key not in _PARTICLE_CACHE:
-            _PARTICLE_CACHE[key] = particle_track(track[k:k + 1], starts[k:k + 1], kin, noise)[0]
+            _PARTICLE_CACHE[key] = particle_track(track[k:k + 1], starts[k:k + 1], kin, noise, draw=draw)[0]
             while len(_PARTICLE_CACHE) > PARTICLE_CACHE_SIZE:
                 _PARTICLE_CACHE.popitem(last=False)
         out[k] = _PARTICLE_CACHE[key]
@@ -296,12 +296,14 @@ class OEPFStrategy(OEEIVStrategy):
 
     def warm_track(self, bank: Bank, problem: Problem) -> np.ndarray | None:
         """The poses of :mod:`robotom.particles` for a body with the car's kinematics, at every
-        step (reported frames or not), under the tracking noise ``problem.config.track_noise``;
+        step (reported frames or not), under the tracking noise ``problem.config.track_noise``, of
+        the particles' draw ``problem.config.particle_draw`` (a refit's own with ``--redraw-particles``);
         ``oe-steps``' reconstruction for any other body, or where the noise is not known."""
         kin = problem.world.kinematics()
         if kin is None or problem.config.track_noise is None:
             return super().warm_track(bank, problem)
-        return particle_poses(np.asarray(bank.traj, dtype=np.float64), bank.scene.starts, kin, problem.config.track_noise)
+        return particle_poses(np.asarray(bank.traj, dtype=np.float64), bank.scene.starts, kin, problem.config.track_noise,
+                              problem.config.particle_draw)
 
 
 class OEShrinkStrategy(OEPFStrategy):
