@@ -1,6 +1,7 @@
 """The measurement scripts in tools/ that the README quotes: they run, and refuse bad arguments clearly."""
 
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -179,3 +180,47 @@ def test_actor_weights_refuses_a_hand_written_actors_study_and_a_bad_threshold(t
     assert "not the learned actors" in capsys.readouterr().err
     assert aw.main([study, "--threshold", "0"]) == 2
     assert "--threshold" in capsys.readouterr().err
+
+
+def _study(path, rows, variant="oe-pf/position/eea"):
+    keys = ("best_ratio", "approach_best", "heldout_best", "search_gap")
+    path.write_text(json.dumps({"rows": [dict(variant=variant, seed=s, success=ok, **dict(zip(keys, v)))
+                                         for s, ok, v in rows]}))
+    return str(path)
+
+
+def test_paired_studies_pairs_runs_by_seed_and_tests_them(tmp_path, capsys):
+    """Two observers' studies, each in blocks: paired over the seeds both have, the discordant
+    successes sign-tested and the errors signed-rank-tested (what the README quotes)."""
+    ps = _load("paired_studies")
+    a = [(s, s != 4, (0.01 * s, 0.1 * s, 0.2 * s, 1.0 + (s == 4))) for s in range(6)]
+    b = [(s, s not in (1, 2), (0.01 * s + 0.005, 0.1 * s + 0.05, 0.2 * s + 0.1, 1.0 + (s == 2))) for s in range(1, 7)]
+    side_a = _study(tmp_path / "a0.json", a[:3]) + "," + _study(tmp_path / "a1.json", a[3:])
+    side_b = _study(tmp_path / "b.json", b)
+    c = ps.compare(ps.read_side(side_a), ps.read_side(side_b))
+    assert c["runs"] == 5  # seeds 1-5: seed 0 is A's alone, 6 B's alone
+    assert (c["success_a"], c["success_b"]) == (4, 3) and c["only_a"] == [1, 2] and c["only_b"] == [4]
+    assert c["sign_p"] == pytest.approx(1.0) and ps.binomial_two_sided(0, 6) == pytest.approx(2 / 64)
+    for e in c["errors"]:  # A lower on every seed: the exact test's smallest p for five pairs, 2/32
+        assert (e["a_lower"], e["a_higher"]) == (5, 0) and e["p_value"] == pytest.approx(2 / 32)
+    assert (c["gap_a"], c["gap_b"]) == (1, 1)
+    assert ps.main(["--a", side_a, "--b", side_b]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("5 runs paired by seed: A succeeds in 4, B in 3; only A passes 1, 2, only B 4")
+    assert "| approach cm | 0.300 | 0.350 | 5 | 0 | 0.0625 |" in out
+
+
+def test_paired_studies_refuses_what_it_cannot_pair_in_one_line(tmp_path, capsys):
+    ps = _load("paired_studies")
+    one = _study(tmp_path / "one.json", [(0, True, (0.0, 0.0, 0.0, 1.0))])
+    two = _study(tmp_path / "two.json", [(5, True, (0.0, 0.0, 0.0, 1.0))])
+    mixed = tmp_path / "mixed.json"
+    mixed.write_text(json.dumps({"rows": [{"variant": "a", "seed": 0}, {"variant": "b", "seed": 0}]}))
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    for a, b, message in ((one, two, "share no seed"), (one, str(tmp_path / "none.json"), "no such file"),
+                          (str(mixed), one, "2 variants"), (str(bad), one, "not a robotom study.json"),
+                          (one + "," + one, two, "in two of this side's files")):
+        assert ps.main(["--a", a, "--b", b]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
