@@ -206,7 +206,9 @@ def test_paired_studies_pairs_runs_by_seed_and_tests_them(tmp_path, capsys):
     assert (c["gap_a"], c["gap_b"]) == (1, 1)
     assert ps.main(["--a", side_a, "--b", side_b]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("5 runs paired by seed: A succeeds in 4, B in 3; only A passes 1, 2, only B 4")
+    assert out.startswith("5 runs paired by seed: A succeeds in 4 (Wilson's 95 % interval 38-96 %), B in 3 (23-88 %); "
+                          "only A passes 1, 2, only B 4")
+    assert [round(100 * x) for x in ps.wilson(57, 60)] == [86, 98] and ps.wilson(0, 5)[0] == 0.0
     assert "| approach cm | 0.300 | 0.350 | 5 | 0 | 0.0625 |" in out
 
 

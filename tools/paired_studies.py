@@ -5,7 +5,8 @@ in ``docs/results/study/``, comma-separated: the blocks of seeds of one
 observer). Runs are paired by seed, over the seeds both sides have, and the
 script prints, as Markdown:
 
-* the successes of each side, and the seeds only one side passes, with the
+* the successes of each side, with Wilson's 95 % interval of each side's
+  success rate, and the seeds only one side passes, with the
   two-sided exact binomial test of those discordant runs (a sign test: under
   the null each is as likely to go either way);
 * for the held-out error as a share of the path's extent (``best_ratio``),
@@ -83,6 +84,14 @@ def binomial_two_sided(k: int, n: int) -> float | None:
     return float(min(1.0, sum(p for p in probs if p <= probs[k] * (1 + 1e-12))))
 
 
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson's score interval (95 % for the default ``z``) of a rate of ``k`` successes in ``n``."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
 def compare(a: dict[int, dict[str, Any]], b: dict[int, dict[str, Any]]) -> dict[str, Any]:
     """The paired comparison of the module docstring, as numbers."""
     seeds = sorted(set(a) & set(b))
@@ -117,8 +126,10 @@ def _p(p: float | None) -> str:
 def table(c: dict[str, Any]) -> str:
     """Markdown for :func:`compare`'s numbers."""
     seeds = lambda s: ", ".join(map(str, s)) or "none"  # noqa: E731
+    ci = lambda k: "{:.0f}-{:.0f} %".format(*(100 * x for x in wilson(k, c["runs"])))  # noqa: E731
     lines = [
-        f"{c['runs']} runs paired by seed: A succeeds in {c['success_a']}, B in {c['success_b']}; "
+        f"{c['runs']} runs paired by seed: A succeeds in {c['success_a']} (Wilson's 95 % interval {ci(c['success_a'])}), "
+        f"B in {c['success_b']} ({ci(c['success_b'])}); "
         f"only A passes {seeds(c['only_a'])}, only B {seeds(c['only_b'])} "
         f"(exact two-sided binomial test of the discordant runs: p = {_p(c['sign_p'])}); "
         f"runs with a search gap over {GAP:g}: A {c['gap_a']}, B {c['gap_b']}",
