@@ -207,9 +207,9 @@ def test_oe_races_its_starts_and_halves_them_at_each_stage(actor):
 
 
 def test_the_ridge_falls_with_the_bank_and_counts_only_reported_frames():
-    from robotom.strategies.oe import RIDGE_DECAY, RIDGE_UNTIL, ridge_weight
+    from robotom.strategies.oe import RIDGE_DECAY, RIDGE_NOISE, RIDGE_UNTIL, ridge_weight
 
-    assert (RIDGE_DECAY, RIDGE_UNTIL) == (0.5, 9)  # the schedule the README and oe-shrink's studies give
+    assert (RIDGE_DECAY, RIDGE_UNTIL, RIDGE_NOISE) == (0.5, 9, 0.5)  # the schedule the README and oe-shrink's studies give
 
     def bank(k, steps=20, every=1):
         traj = np.zeros((k, steps + 1, 3))
@@ -222,6 +222,12 @@ def test_the_ridge_falls_with_the_bank_and_counts_only_reported_frames():
     assert ridge_weight(10.0, bank(3), 20) == pytest.approx(10.0 * RIDGE_DECAY**2 * 3 * 20 / 200)
     assert ridge_weight(10.0, bank(RIDGE_UNTIL - 1), 20) > 0
     assert ridge_weight(10.0, bank(RIDGE_UNTIL), 20) == 0.0 and ridge_weight(0.0, bank(1), 20) == 0.0
+    # under a known tracking noise it scales with the noise's variance, as the actor's own output
+    # error does; at the noise it was set at it is the ridge without a known noise, bit for bit
+    assert ridge_weight(10.0, bank(1), 20, noise=0.1) == pytest.approx(10.0 * 20 / 200 * 0.04)
+    assert ridge_weight(10.0, bank(3), 20, noise=1.0) == pytest.approx(4 * ridge_weight(10.0, bank(3), 20))
+    assert ridge_weight(10.0, bank(1), 20, noise=RIDGE_NOISE) == ridge_weight(10.0, bank(1), 20)
+    assert ridge_weight(10.0, bank(RIDGE_UNTIL), 20, noise=0.1) == 0.0
 
 
 def test_the_ridged_residuals_jacobian_is_theirs():
@@ -278,6 +284,29 @@ def test_oe_shrink_keeps_the_race_small_while_the_bank_is_and_is_oe_pf_once_it_h
     for a, b in zip(ends["oe-pf", RIDGE_UNTIL], ends["oe-shrink", RIDGE_UNTIL]):
         np.testing.assert_array_equal(a.pool, b.pool)
         np.testing.assert_array_equal(a.warm, b.warm)
+
+
+def test_oe_shrinks_race_takes_the_ridge_of_the_tracking_noise_it_knows(actor, monkeypatch):
+    """The race's ridge is that of the observer's ``track_noise`` (scaled by its variance: at 0.1 cm
+    a 25th of the ridge at 0.5 cm), and that of 0.5 cm where the noise is not known."""
+    from robotom.strategies import oe
+
+    world = make_world(WORLD)
+    rng = np.random.default_rng(5)
+    scene = decode(world, random_placements(world, 2, rng))
+    traj = observe_fn(actor)(scene)
+    traj[:, 1:, :2] += 0.1 * rng.standard_normal(traj[:, 1:, :2].shape)
+    traj[:, 1:, 2] = np.nan
+    given = []
+    real = oe.ridge_weight
+    monkeypatch.setattr(oe, "ridge_weight", lambda *a: given.append((a[3], real(*a))) or real(*a))
+    for noise in (0.1, None):
+        cfg = dataclasses.replace(small_config("oe-shrink"), oe_starts=4, islands=1, n_models=1, track_noise=noise)
+        obs = Observer(world, cfg)
+        obs.estimate([obs.init_island(np.random.default_rng(0))], Bank(scene, traj), np.random.default_rng(0), budget=1)
+    (low, lam_low), (none, lam_none) = given
+    assert (low, none) == (0.1, None)
+    assert lam_low == pytest.approx(lam_none / 25) and lam_none > 0
 
 
 @pytest.mark.parametrize("model, state", [("lag", [0.8, 0.8]), ("delay", [2.0])], ids=["lag", "delay"])

@@ -53,6 +53,9 @@ HORIZON_STAGES = (0.1, 0.25, 0.5, 1.0)
 RIDGE_DECAY = 0.5
 #: ... and is 0 once the bank holds this many (the last phases fit the output error alone)
 RIDGE_UNTIL = 9
+#: cm: the tracking noise the ridge's strength was set at; under another known noise ``sigma`` the
+#: ridge is scaled by ``(sigma / RIDGE_NOISE) ** 2``, as the actor's own output error is
+RIDGE_NOISE = 0.5
 
 
 def _targets(bank: Bank, horizon: int) -> tuple[np.ndarray, np.ndarray]:
@@ -101,21 +104,25 @@ def output_jacobian_fn(problem: Problem, bank: Bank, horizon: int) -> JacobianFn
     return jacobian
 
 
-def ridge_weight(strength: float, bank: Bank, horizon: int) -> float:
+def ridge_weight(strength: float, bank: Bank, horizon: int, noise: float | None = None) -> float:
     """The ridge ``lam`` (cm^2 per unit weight^2) on a race's output-error fit over ``horizon`` steps
     of ``bank``: ``strength * RIDGE_DECAY ** (K - 1) * F / 200`` for a bank of ``K`` trajectories
-    and ``F`` reported frames over the horizon, of all ``K`` trajectories; 0 from
+    and ``F`` reported frames over the horizon, of all ``K`` trajectories, times
+    ``(noise / RIDGE_NOISE) ** 2`` where the tracking ``noise`` (cm) is known; 0 from
     :data:`RIDGE_UNTIL` trajectories on.
 
     At 0.5 cm of tracking noise the actor's own output error costs about ``F / 2`` cm^2 (two
     residuals of variance 0.25 a frame), so a model whose weights have a norm of 10 pays
     ``strength * RIDGE_DECAY ** (K - 1)`` times that with ``K`` trajectories (``strength`` times in
-    the first phase). ``F`` grows with ``K``, so it is this ratio that halves, not ``lam`` itself."""
+    the first phase). ``F`` grows with ``K``, so it is this ratio that halves, not ``lam`` itself.
+    The actor's own output error scales with the noise's variance, and so does the ridge, so that
+    the ratio is the same under every known noise (without a known noise, that of 0.5 cm)."""
     k = len(bank)
     if strength == 0 or k >= RIDGE_UNTIL:
         return 0.0
     frames = float(_targets(bank, horizon)[1].sum())  # the frames the output error compares
-    return float(strength) * RIDGE_DECAY ** (k - 1) * frames / 200.0
+    lam = float(strength) * RIDGE_DECAY ** (k - 1) * frames / 200.0
+    return lam if noise is None else lam * (float(noise) / RIDGE_NOISE) ** 2
 
 
 def with_ridge(residuals: Callable[[np.ndarray], np.ndarray], jacobian: JacobianFn | None,
@@ -210,7 +217,7 @@ class OEStrategy(LMStrategy):
             traced: list[float] | None = [] if trace is not None else None  # bank distances only when traced
             if budget > 0:
                 res, jac = output_residual_fn(problem, bank, horizon), output_jacobian_fn(problem, bank, horizon)
-                lam = ridge_weight(self.race_ridge, bank, horizon)
+                lam = ridge_weight(self.race_ridge, bank, horizon, problem.config.track_noise)
                 if lam > 0:  # the race ranks its starts by the bank distance all the same (iterate's f)
                     res, jac = with_ridge(res, jac, lam)
                 p, d, f[idx] = iterate(problem, bank, p, d, res, budget, traced, jac)
