@@ -212,6 +212,17 @@ def test_paired_studies_pairs_runs_by_seed_and_tests_them(tmp_path, capsys):
     assert "| approach cm | 0.300 | 0.350 | 5 | 0 | 0.0625 |" in out
 
 
+def test_paired_studies_compares_other_actors_success_rates_unpaired(tmp_path, capsys):
+    """``--unpaired``: each side's success rate over all its runs (no seed need be shared), by
+    Fisher's exact test: the README's 19 of 20 against 35 of 40."""
+    ps = _load("paired_studies")
+    a = _study(tmp_path / "a.json", [(40 + s, s != 17, (0.0, 0.0, 0.0, 1.0)) for s in range(20)])
+    b = _study(tmp_path / "b.json", [(s, s not in (7, 13, 31, 35, 36), (0.0, 0.0, 0.0, 1.0)) for s in range(40)])
+    assert ps.main(["--unpaired", "--a", a, "--b", b]) == 0
+    assert capsys.readouterr().out.strip() == ("A succeeds in 19 of 20 (Wilson's 95 % interval 76-99 %), B in 35 of 40 "
+                                               "(74-95 %); Fisher's exact test, two-sided: p = 0.653")
+
+
 def test_paired_studies_refuses_what_it_cannot_pair_in_one_line(tmp_path, capsys):
     ps = _load("paired_studies")
     one = _study(tmp_path / "one.json", [(0, True, (0.0, 0.0, 0.0, 1.0))])

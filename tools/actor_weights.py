@@ -34,25 +34,13 @@ from robotom.config import RunConfig
 from robotom.controller import Controller
 from robotom.errors import RobotomError
 from robotom.pipeline import actor_phase, generators
+from robotom.study import fisher_two_sided
 from robotom.worlds import make_world
 
 #: the defaults: a weight this large (in absolute value) splits the actors; a search gap above
 #: ``GAP`` is a search that missed the actor's basin (README, "Search or information")
 THRESHOLD = 15.0
 GAP = 1.5
-
-
-def fisher_two_sided(a: int, b: int, c: int, d: int) -> float:
-    """Fisher's exact test, two-sided, of the table ``[[a, b], [c, d]]``: the probability, with
-    the margins fixed, of a table no more probable than this one."""
-    row, col, n = a + b, a + c, a + b + c + d
-
-    def p(x: int) -> float:
-        return math.comb(col, x) * math.comb(n - col, row - x) / math.comb(n, row)
-
-    here = p(a)
-    lo, hi = max(0, row + col - n), min(row, col)
-    return min(1.0, sum(q for q in (p(x) for x in range(lo, hi + 1)) if q <= here * (1 + 1e-9)))
 
 
 def _run(path: str, r: Any) -> tuple[int, float, bool, str]:

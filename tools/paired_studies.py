@@ -23,6 +23,13 @@ instance::
         --a docs/results/study/camera-pf-redraw-car-trap-machine-c.json,docs/results/study/camera-pf-redraw-car-trap-20-39-machine-c.json,docs/results/study/camera-pf-redraw-car-trap-40-59-machine-c.json \\
         --b docs/results/study/camera-pf-refit-until-car-trap-machine-c.json,docs/results/study/camera-pf-refit-until-car-trap-20-39-machine-c.json,docs/results/study/camera-pf-refit-until-car-trap-40-59-machine-c.json
 
+With ``--unpaired`` the two sides are other actors (another block of
+seeds, say) and only their success rates are compared, by Fisher's exact
+test (two-sided); "Sixty actors" quotes::
+
+    python tools/paired_studies.py --unpaired --a docs/results/study/camera-pf-car-trap-40-59-machine-c.json \\
+        --b docs/results/study/camera-pf-car-trap-machine-c.json,docs/results/study/camera-pf-car-trap-20-39-machine-c.json
+
 A study of several variants is refused: name files of one variant each.
 """
 
@@ -30,14 +37,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from robotom.study import wilcoxon_signed_rank
+from robotom.study import binomial_two_sided, fisher_two_sided, wilcoxon_signed_rank
+from robotom.study import wilson_interval as wilson
 
 #: the paired errors: row key and what the table calls it
 ERRORS = (("best_ratio", "held-out, share of the path's extent"), ("approach_best", "approach cm"),
@@ -74,22 +81,6 @@ def read_side(spec: str) -> dict[int, dict[str, Any]]:
     if not rows:
         raise Refused(f"no runs in {spec!r}")
     return rows
-
-
-def binomial_two_sided(k: int, n: int) -> float | None:
-    """The exact two-sided binomial test's p-value of ``k`` of ``n`` at probability 1/2 (None for n = 0)."""
-    if n == 0:
-        return None
-    probs = [math.comb(n, i) / 2.0 ** n for i in range(n + 1)]
-    return float(min(1.0, sum(p for p in probs if p <= probs[k] * (1 + 1e-12))))
-
-
-def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson's score interval (95 % for the default ``z``) of a rate of ``k`` successes in ``n``."""
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def compare(a: dict[int, dict[str, Any]], b: dict[int, dict[str, Any]]) -> dict[str, Any]:
@@ -142,13 +133,25 @@ def table(c: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def unpaired(a: dict[int, dict[str, Any]], b: dict[int, dict[str, Any]]) -> str:
+    """The two sides' success rates, each over all its runs, with Wilson's intervals and Fisher's
+    exact test (``--unpaired``: other actors on each side)."""
+    k1, n1 = sum(bool(r["success"]) for r in a.values()), len(a)
+    k2, n2 = sum(bool(r["success"]) for r in b.values()), len(b)
+    ci = lambda k, n: "{:.0f}-{:.0f} %".format(*(100 * x for x in wilson(k, n)))  # noqa: E731
+    return (f"A succeeds in {k1} of {n1} (Wilson's 95 % interval {ci(k1, n1)}), B in {k2} of {n2} ({ci(k2, n2)}); "
+            f"Fisher's exact test, two-sided: p = {_p(fisher_two_sided(k1, n1 - k1, k2, n2 - k2))}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--a", required=True, help="side A: comma-separated study.json files (or study folders)")
     parser.add_argument("--b", required=True, help="side B: likewise")
+    parser.add_argument("--unpaired", action="store_true", help="other actors on each side: compare the success rates only")
     args = parser.parse_args(argv)
     try:
-        print(table(compare(read_side(args.a), read_side(args.b))))
+        a, b = read_side(args.a), read_side(args.b)
+        print(unpaired(a, b) if args.unpaired else table(compare(a, b)))
     except Refused as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

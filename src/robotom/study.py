@@ -33,6 +33,7 @@ import dataclasses
 import hashlib
 import itertools
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -500,6 +501,38 @@ def wilcoxon_signed_rank(d: Sequence[float]) -> float | None:
     probs = counts / counts.sum()
     low, high = probs[: w + 1].sum(), probs[w:].sum()
     return float(min(1.0, 2.0 * min(low, high)))
+
+
+def _exact_two_sided(probs: Sequence[float], observed: int) -> float:
+    """An exact test's two-sided p-value: the probability, under the null distribution ``probs``
+    over the outcomes, of every outcome no more probable than the ``observed`` one."""
+    here = probs[observed]
+    return float(min(1.0, sum(q for q in probs if q <= here * (1 + 1e-9))))
+
+
+def binomial_two_sided(k: int, n: int) -> float | None:
+    """The exact two-sided binomial (sign) test's p-value of ``k`` of ``n`` at probability 1/2,
+    for instance of the runs only one of two observers passes; None for ``n = 0``."""
+    if n == 0:
+        return None
+    return _exact_two_sided([math.comb(n, i) / 2.0**n for i in range(n + 1)], k)
+
+
+def fisher_two_sided(a: int, b: int, c: int, d: int) -> float:
+    """Fisher's exact test, two-sided, of the table ``[[a, b], [c, d]]``: the probability, with
+    the margins fixed, of a table no more probable than this one."""
+    row, col, n = a + b, a + c, a + b + c + d
+    lo, hi = max(0, row + col - n), min(row, col)
+    probs = [math.comb(col, x) * math.comb(n - col, row - x) / math.comb(n, row) for x in range(lo, hi + 1)]
+    return _exact_two_sided(probs, a - lo)
+
+
+def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson's score interval (95 % for the default ``z``) of a success rate of ``k`` in ``n``."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def paired_exploration(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
