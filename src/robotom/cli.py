@@ -48,12 +48,10 @@ from .cli_options import (
     exploration_names,
     LIGHT_ANGLES,
     HIDDEN,
-    REFIT_UNTIL,
-    REDRAW_PARTICLES,
-    REFITS,
     MODEL,
     actor_options,
     observation_options,
+    refit_options,
     metric_names,
     model_names,
     strategy_names,
@@ -322,20 +320,18 @@ def _run_into(place: Any, world: Any, scale: str, work: Any, **report: Any) -> t
 @EXPLORATION
 @MODEL
 @HIDDEN
-@REFITS
-@REFIT_UNTIL
-@REDRAW_PARTICLES
+@refit_options
 @observation_options
 @actor_options
 @LIGHT_ANGLES
-def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, redraw_particles: bool | None, observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
+def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refitting: dict[str, Any], observation: dict[str, Any], embodiment: dict[str, Any], light_angles: int | None) -> None:
     """Actor learning, then EEA, then exploitation; writes OUT/report.json."""
     from . import pipeline
 
     from .outdir import Output
 
     world = _world(env)
-    config = _configure(scale, env, world, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model, hidden=hidden, refits=refits, refit_until=refit_until, redraw_particles=redraw_particles or None)
+    config = _configure(scale, env, world, strategy, observation, embodiment, light_angles, metric=metric, exploration=exploration, model=model, hidden=hidden, **refitting)
     with Output(out) as place:  # checked and locked before any work
         _compile_ahead([config.observer.strategy])
         outcome, seconds = _run_into(place, world, scale, lambda bar: pipeline.run(world, seed, config, bar))
@@ -358,12 +354,10 @@ def run(env: str, seed: int, scale: str, out: str, strategy: str | None, metric:
 @EXPLORATION
 @MODEL
 @HIDDEN
-@REFITS
-@REFIT_UNTIL
-@REDRAW_PARTICLES
+@refit_options
 @observation_options
 @actor_options
-def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, redraw_particles: bool | None, observation: dict[str, Any], embodiment: dict[str, Any]) -> None:
+def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int | None, generations: int | None, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, metric: str | None, exploration: str | None, model: str | None, hidden: tuple[int, ...] | None, refitting: dict[str, Any], observation: dict[str, Any], embodiment: dict[str, Any]) -> None:
     """EEA against a given actor; writes OUT/report.json and OUT/models/."""
     from . import pipeline
     from .actors import load_actor
@@ -373,7 +367,7 @@ def observe(env: str, actor_spec: str, actor_timeout: float, trajectories: int |
     world = _world(env)
     config = _configure(
         scale, env, world, strategy, observation, embodiment, trajectories=trajectories, generations=generations, metric=metric,
-        exploration=exploration, lm_iterations=iterations, model=model, hidden=hidden, refits=refits, refit_until=refit_until, redraw_particles=redraw_particles or None,
+        exploration=exploration, lm_iterations=iterations, model=model, hidden=hidden, **refitting,
     )
     # whatever the actor writes goes to standard error, as robotom's own messages do
     with Output(out) as place, _actor_output_to_stderr():  # checked and locked before any work
@@ -464,13 +458,11 @@ def _actor_output_to_stderr() -> Iterator[Any]:
 @click.option("--out", type=str, default=None, help="Write OUT/study.json (rows and summary), OUT/study.md, each run in OUT/rows/ (its time in OUT/timings/, the mean per variant in OUT/timings.json); the same command after a kill, or with more --seeds, runs only the runs not done.")
 @click.option("--model", default=None, callback=choices_of(model_names), help="Comma-separated model classes to compare: any of run's --model (`robotom run --help`; auto and auto+clip choose the class from the bank in each run); a name not known is an error that lists them.")
 @HIDDEN
-@REFITS
-@REFIT_UNTIL
-@REDRAW_PARTICLES
+@refit_options
 @observation_options
 @actor_options
 @LIGHT_ANGLES
-def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, hidden, refits, refit_until, redraw_particles, observation, embodiment, light_angles) -> None:
+def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, actor_spec, actor_timeout, threshold, trajectories, generations, iterations, scale, out, model, hidden, refitting, observation, embodiment, light_angles) -> None:
     """Observer reliability over many seeds: success rate, errors, time."""
     from . import study as st
     from .actors import identity, load_actor
@@ -480,7 +472,7 @@ def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, 
     from .provenance import code_digest
 
     world = _world(env)
-    config = _configure(scale, env, world, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, refits=refits, refit_until=refit_until, redraw_particles=redraw_particles or None)
+    config = _configure(scale, env, world, None, observation, embodiment, light_angles, trajectories=trajectories, generations=generations, lm_iterations=iterations, hidden=hidden, **refitting)
     obs = config.observer
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration], model or [obs.model])
     if not strategy and not config.observation.exact:  # each class its own default (oe-pf fits only networks)
@@ -552,12 +544,10 @@ def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, 
 @STRATEGY
 @MODEL
 @HIDDEN
-@REFITS
-@REFIT_UNTIL
-@REDRAW_PARTICLES
+@refit_options
 @click.option("--track-noise", type=FiniteFloat(min=0, min_open=True), default=None, metavar="CM",
               help="The tracker's accuracy (cm on x and y): with it --strategy oe-pf reconstructs a car's poses by particles (README: The particle smoother).")
-def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None, refits: int | None, refit_until: float | None, redraw_particles: bool | None, track_noise: float | None) -> None:
+def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None, refitting: dict[str, Any], track_noise: float | None) -> None:
     """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""
     from . import pipeline
     from .outdir import Output
@@ -572,7 +562,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
 
     # recorded tracks are never exact poses: the world's noisy default unless another strategy is named
     observation = {"positions_only": None if recorded.headings else True}
-    config = _configure(scale, env, world, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, refits=refits, refit_until=refit_until, redraw_particles=redraw_particles or None,
+    config = _configure(scale, env, world, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, **refitting,
                         track_noise=track_noise)
     if recorded.unused:
         click.echo(f"robotom: note: {recorded.unused} of the file's {recorded.given} frames are at no step of the world "

@@ -61,9 +61,6 @@ class LayerSizes(click.ParamType):
 #: the widest hidden layer the command line takes (a network of this width already has
 #: thousands of weights: more than a dozen trajectories can identify)
 MAX_HIDDEN = 64
-REFITS = click.option("--refits", type=click.IntRange(min=0), default=None, help="After the EEA, fit the models' class to the final bank this many more times from fresh starts and keep the fit that follows the bank most closely (with --model auto, among the classes too): a second search, for one more observer's time each. [default: 0]")
-REFIT_UNTIL = click.option("--refit-until", type=FiniteFloat(min=1), default=None, metavar="RATIO", help="With --refits: no more refits once the kept fit follows the bank within RATIO times the tracker's noise floor (its noise sigma times sqrt(pi/2), the distance of the actor itself from the track on average), so that a run whose search reached what the data allow pays for no second search (an actor outside the observer's class or body may never reach the floor: then every refit is done); needs the tracker's noise (--position-noise; robotom fit: --track-noise). [default: every refit]")
-REDRAW_PARTICLES = click.option("--redraw-particles", is_flag=True, default=None, help="With --refits: each refit starts its warm fits from its own draw of oe-pf's particle smoother (the car bodies' poses reconstructed from the track), not from the EEA's reconstruction: a second search from a second reconstruction (strategies without particles refit as without it). [default: the EEA's reconstruction]")
 HIDDEN = click.option("--hidden", type=LayerSizes(), default=None, help="The observer's models' hidden layers, e.g. 8 or 4,4 (wider models can approximate actors that are not networks of the default size, for more time per fit). [default: 4]")
 ACTOR_TIMEOUT = click.option("--actor-timeout", type=FiniteFloat(min=0, max=1e6, min_open=True), default=DEFAULT_ACTOR_TIMEOUT, show_default=True, metavar="S", help="Seconds one call of a MODULE:NAME actor may take before the run stops.")
 #: cm: how far from the origin a light, trap or start may be put (a plane of 10 km)
@@ -159,6 +156,17 @@ MODEL = click.option("--model", type=RegistryChoice(model_names), default=None, 
 SCALE = click.option("--scale", type=RegistryChoice(scale_names), default="quick", show_default=True, help="smoke: seconds, learns little; quick: the default; paper: the paper's sizes.")
 
 
+def _grouped(wrapper: Callable[..., Any], f: Callable[..., Any], options: Sequence[Callable[..., Any]]) -> Callable[..., Any]:
+    """``wrapper`` (which passes a group of options on to ``f`` as one value) dressed as ``f``, with
+    the group's click ``options`` in order."""
+    import functools
+
+    wrapped = functools.update_wrapper(wrapper, f)
+    for option in reversed(options):
+        wrapped = option(wrapped)
+    return wrapped
+
+
 def observation_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """``--position-noise``, ``--heading-noise``, ``--positions-only``, ``--frame-interval``:
     what the observer sees of the actor (:mod:`robotom.observation`); the command gets them as
@@ -179,12 +187,7 @@ def observation_options(f: Callable[..., Any]) -> Callable[..., Any]:
                        "positions_only": positions_only or None, "frame_interval": frame_interval}
         return f(*args, observation=observation, **kw)
 
-    import functools
-
-    wrapped = functools.update_wrapper(wrapper, f)
-    for option in reversed(options):
-        wrapped = option(wrapped)
-    return wrapped
+    return _grouped(wrapper, f, options)
 
 
 def actor_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -205,12 +208,24 @@ def actor_options(f: Callable[..., Any]) -> Callable[..., Any]:
         return f(*args, embodiment={"actuator_noise": actuator_noise, "body": actor_body,
                                     "engine": world, "engine_noise": engine_noise}, **kw)
 
-    import functools
+    return _grouped(wrapper, f, options)
 
-    wrapped = functools.update_wrapper(wrapper, f)
-    for option in reversed(options):
-        wrapped = option(wrapped)
-    return wrapped
+
+_REFITS = click.option("--refits", type=click.IntRange(min=0), default=None, help="After the EEA, fit the models' class to the final bank this many more times from fresh starts and keep the fit that follows the bank most closely (with --model auto, among the classes too): a second search, for one more observer's time each. [default: 0]")
+_REFIT_UNTIL = click.option("--refit-until", type=FiniteFloat(min=1), default=None, metavar="RATIO", help="With --refits: no more refits once the kept fit follows the bank within RATIO times the tracker's noise floor (its noise sigma times sqrt(pi/2), the distance of the actor itself from the track on average), so that a run whose search reached what the data allow pays for no second search (an actor outside the observer's class or body may never reach the floor: then every refit is done); needs the tracker's noise (--position-noise; robotom fit: --track-noise). [default: every refit]")
+_REDRAW_PARTICLES = click.option("--redraw-particles", is_flag=True, default=None, help="With --refits: each refit starts its warm fits from its own draw of oe-pf's particle smoother (the car bodies' poses reconstructed from the track), not from the EEA's reconstruction: a second search from a second reconstruction (strategies without particles refit as without it). [default: the EEA's reconstruction]")
+
+
+def refit_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--refits``, ``--refit-until``, ``--redraw-particles``: the second search after the EEA
+    (:mod:`robotom.selection`); the command gets them as one ``refitting`` dict of the
+    :class:`robotom.observer_config.ObserverConfig` fields given (``None`` where not given)."""
+
+    def wrapper(*args: Any, refits: Any, refit_until: Any, redraw_particles: Any, **kw: Any) -> Any:
+        return f(*args, refitting={"refits": refits, "refit_until": refit_until,
+                                   "redraw_particles": redraw_particles or None}, **kw)
+
+    return _grouped(wrapper, f, [_REFITS, _REFIT_UNTIL, _REDRAW_PARTICLES])
 
 
 LIGHT_ANGLES = click.option("--light-angles", type=click.IntRange(min=1, max=100_000), default=None, metavar="N",
