@@ -58,11 +58,28 @@ def test_positions_only_and_frame_interval_leave_out_what_a_tracker_does_not_rep
 @pytest.mark.parametrize(
     "kwargs",
     [{"position_noise": -1}, {"position_noise": float("nan")}, {"heading_noise": float("inf")},
-     {"position_noise": True}, {"positions_only": 1}, {"frame_interval": 0}, {"frame_interval": -0.1}],
+     {"position_noise": True}, {"positions_only": 1}, {"frame_interval": 0}, {"frame_interval": -0.1},
+     {"position_noise": 1e-200}, {"position_noise": 2e4}],
 )
 def test_bad_observation_settings_are_one_line_errors(kwargs):
     with pytest.raises(RobotomError):
         ObservationConfig(**kwargs)
+
+
+def test_a_tracking_noise_is_none_or_within_the_range_the_particles_can_weigh():
+    """Between none and MIN_NOISE a Gaussian likelihood is all or nothing in floating point (the
+    particles' weights become NaN), and past MAX_NOISE the noise floor overflows: both refused, in
+    what the observer sees and in what it assumes; the ends of the range are fine."""
+    from robotom.observation import MAX_NOISE, MIN_NOISE
+    from robotom.observer_config import ObserverConfig
+
+    for ok in (MIN_NOISE, 0.5, MAX_NOISE):
+        assert ObservationConfig(position_noise=ok).position_noise == ok
+        assert ObserverConfig(track_noise=ok).track_noise == ok
+    assert ObservationConfig(position_noise=0).exact
+    for bad in (0.0, 1e-200, MIN_NOISE / 2, MAX_NOISE * 2, 1.44e308, float("inf"), True):
+        with pytest.raises(RobotomError, match="track_noise"):
+            ObserverConfig(track_noise=bad)
 
 
 def test_a_frame_interval_must_be_a_multiple_of_the_step_and_fit_the_path():

@@ -132,6 +132,8 @@ def test_bad_input_is_a_clear_error():
         particle_track(np.zeros((1, 5, 3)), np.zeros((1, 3)), kin, 0.0)
     with pytest.raises(RobotomError, match="positive"):
         particle_track(np.zeros((1, 5, 3)), np.zeros((1, 3)), kin, float("nan"))
+    with pytest.raises(RobotomError, match="positive"):  # its Gaussian weights all 0 in floating point: NaN
+        particle_track(np.zeros((1, 5, 3)), np.zeros((1, 3)), kin, 1e-200)
     with pytest.raises(RobotomError, match="track_noise"):
         ObserverConfig(track_noise=-1.0)
 

@@ -252,6 +252,34 @@ def test_redraw_particles_needs_refits(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
 
 
+def test_redraw_particles_is_refused_where_no_particles_are_drawn(tmp_path):
+    """A redraw that would change nothing (a strategy without particles, a body without the car's
+    kinematics, a tracker's noise not known) is a one-line error before any work, not a run whose
+    report says the particles were drawn afresh."""
+    world = make_world("car")
+    exact = configure(scale_config("smoke", "car"), refits=1, redraw_particles=True)  # lm on exact poses
+    with pytest.raises(RobotomError, match="nothing to redraw"):
+        pipeline.run(world, 0, exact, progress=lambda *a: pytest.fail("work began"))
+    noisy = _noisy_smoke(world, refits=1, redraw_particles=True)
+    pipeline.refits_checked(pipeline.knowing_its_tracker(noisy), world)  # oe-pf with the run's own noise: fine
+    with pytest.raises(RobotomError, match="tracker's noise"):
+        pipeline.refits_checked(noisy, world)  # the noise not known (as robotom fit without --track-noise)
+    tracks = tmp_path / "tracks.csv"
+    tracks.write_text("trajectory,t,x,y,light_x,light_y\n" + "".join(f"0,{i / 10:g},{i},0,30,0\n" for i in range(6)))
+    refit = ["--refits", "1", "--redraw-particles", "--scale", "smoke"]
+    for args in (["observe", "--env", "car", "--actor", "robotom.braitenberg:car_seeker"],  # exact poses: lm
+                 ["observe", "--env", "epuck", "--actor", "robotom.braitenberg:epuck_seeker", "--positions-only",
+                  "--position-noise", "0.5"],  # oe-warm: no particles for the e-puck's body
+                 ["run", "--env", "car", "--positions-only", "--position-noise", "0.5", "--strategy", "oe-warm"],
+                 ["study", "--env", "car", "--seeds", "1", "--positions-only", "--position-noise", "0.5",
+                  "--strategy", "oe-pf,lm"],  # one variant of two draws none
+                 ["fit", "--env", "car", "--tracks", str(tracks)]):  # no --track-noise
+        r = CliRunner().invoke(main, [*args, *refit, "--out", str(tmp_path / "out")])
+        assert r.exit_code == 2 and "redraw" in r.stderr and "Traceback" not in r.output, (args, r.output)
+        assert len(r.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "out").exists()
+
+
 def test_refit_until_needs_refits_and_a_known_noise(tmp_path):
     with pytest.raises(RobotomError, match="needs refits"):
         ObserverConfig(refit_until=1.5)

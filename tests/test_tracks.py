@@ -206,9 +206,12 @@ def test_fit_takes_the_trackers_accuracy_for_the_particle_smoother(tmp_path):
     assert report["fit"]["noise_floor"] == pytest.approx(0.4 * np.sqrt(np.pi / 2))
     assert report["fit"]["over_noise_floor"] == pytest.approx(report["fit"]["tom_single"]["mean"] / report["fit"]["noise_floor"])
     assert "noise floor" in r.stderr and "times as far" in r.stderr
-    r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(p), "--track-noise", "0", "--out", str(tmp_path / "o2")])
-    assert r.exit_code == 2 and "--track-noise" in r.stderr and "Traceback" not in r.output
-    assert not (tmp_path / "o2").exists()
+    # none, and noises whose floor overflows or whose likelihood is all or nothing in floating point
+    for bad in ("0", "1.44e308", "1e20", "1e-200"):
+        r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(p), "--track-noise", bad, "--out", str(tmp_path / "o2")])
+        assert r.exit_code == 2 and "--track-noise" in r.stderr and "Traceback" not in r.output
+        assert len(r.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "o2").exists()
 
 
 def _straight(times, light=(30, 0)):

@@ -31,6 +31,7 @@ from .errors import (
     stop_status,
     stopped_by,
 )
+from .observation import MAX_NOISE, MIN_NOISE
 from .cli_options import (
     world_choices,
     ACTOR_TIMEOUT,
@@ -276,7 +277,7 @@ def _configure(scale: str, env: str, world: Any, strategy: str | None = None, ob
     actor_world(world, config.embodiment)
     from .pipeline import knowing_its_tracker, refits_checked
 
-    refits_checked(knowing_its_tracker(config))  # before the output folder is made
+    refits_checked(knowing_its_tracker(config), world)  # before the output folder is made
     return config
 
 
@@ -477,6 +478,10 @@ def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, 
     variant_list = st.variants(strategy or [obs.strategy], metric or [obs.metric], exploration or [obs.exploration], model or [obs.model])
     if not strategy and not config.observation.exact:  # each class its own default (oe-pf fits only networks)
         variant_list = st.default_strategies(variant_list, world)
+    from .pipeline import knowing_its_tracker, refits_checked
+
+    for v in variant_list:  # each variant's refits as run would check them, before the output folder is made
+        refits_checked(knowing_its_tracker(st.configure(config, v)), world)
     # checked and locked before any work; whatever the actor writes goes to standard error, the table to standard output
     with Output(out, "study") if out is not None else contextlib.nullcontext() as place, _actor_output_to_stderr() as stdout:
         actor = load_actor(actor_spec, world, timeout=actor_timeout) if actor_spec else None
@@ -545,7 +550,7 @@ def study(env: str, seeds: int, first_seed: int, strategy, metric, exploration, 
 @MODEL
 @HIDDEN
 @refit_options
-@click.option("--track-noise", type=FiniteFloat(min=0, min_open=True), default=None, metavar="CM",
+@click.option("--track-noise", type=FiniteFloat(min=MIN_NOISE, max=MAX_NOISE), default=None, metavar="CM",
               help="The tracker's accuracy (cm on x and y): with it --strategy oe-pf reconstructs a car's poses by particles (README: The particle smoother).")
 def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: int, out: str, strategy: str | None, model: str | None, hidden: tuple[int, ...] | None, refitting: dict[str, Any], track_noise: float | None) -> None:
     """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""

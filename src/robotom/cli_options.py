@@ -17,6 +17,7 @@ import click
 
 from .engines import world_choices
 from .guard import DEFAULT_ACTOR_TIMEOUT
+from .observation import MAX_NOISE
 
 
 class FiniteFloat(click.ParamType):
@@ -172,7 +173,7 @@ def observation_options(f: Callable[..., Any]) -> Callable[..., Any]:
     what the observer sees of the actor (:mod:`robotom.observation`); the command gets them as
     one ``observation`` dict of the values given."""
     options = [
-        click.option("--position-noise", type=FiniteFloat(min=0, max=1e4), default=None, metavar="CM",
+        click.option("--position-noise", type=FiniteFloat(min=0, max=MAX_NOISE), default=None, metavar="CM",
                      help="Tracking noise: standard deviation (cm) of Gaussian noise on every observed x and y. [default: 0]"),
         click.option("--heading-noise", type=FiniteFloat(min=0, max=1e4), default=None, metavar="RAD",
                      help="Standard deviation (rad) of Gaussian noise on every observed heading. [default: 0]"),
@@ -213,7 +214,7 @@ def actor_options(f: Callable[..., Any]) -> Callable[..., Any]:
 
 _REFITS = click.option("--refits", type=click.IntRange(min=0), default=None, help="After the EEA, fit the models' class to the final bank this many more times from fresh starts and keep the fit that follows the bank most closely (with --model auto, among the classes too): a second search, for one more observer's time each. [default: 0]")
 _REFIT_UNTIL = click.option("--refit-until", type=FiniteFloat(min=1), default=None, metavar="RATIO", help="With --refits: no more refits once the kept fit follows the bank within RATIO times the tracker's noise floor (its noise sigma times sqrt(pi/2), the distance of the actor itself from the track on average), so that a run whose search reached what the data allow pays for no second search (an actor outside the observer's class or body may never reach the floor: then every refit is done); needs the tracker's noise (--position-noise; robotom fit: --track-noise). [default: every refit]")
-_REDRAW_PARTICLES = click.option("--redraw-particles", is_flag=True, default=None, help="With --refits: each refit starts its warm fits from its own draw of oe-pf's particle smoother (the car bodies' poses reconstructed from the track), not from the EEA's reconstruction: a second search from a second reconstruction (strategies without particles refit as without it). [default: the EEA's reconstruction]")
+_REDRAW_PARTICLES = click.option("--redraw-particles", is_flag=True, default=None, help="With --refits: each refit starts its warm fits from its own draw of oe-pf's particle smoother (the car bodies' poses reconstructed from the track), not from the EEA's reconstruction: a second search from a second reconstruction; where the observer draws no particles (another strategy, the e-puck's body, a tracker's noise not known) there is nothing to redraw, and it is an error. [default: the EEA's reconstruction]")
 
 
 def refit_options(f: Callable[..., Any]) -> Callable[..., Any]:

@@ -37,6 +37,22 @@ import numpy as np
 from .errors import RobotomError
 
 
+#: cm: the smallest tracking noise other than none, and the largest (a Gaussian likelihood of a
+#: noise under ``MIN_NOISE`` is all or nothing in floating point: :mod:`robotom.particles`)
+MIN_NOISE = 1e-6
+MAX_NOISE = 1e4
+
+
+def noise_checked(value: float, name: str, zero: bool) -> None:
+    """A one-line error unless ``value`` is a tracking noise in cm: ``MIN_NOISE`` to ``MAX_NOISE``,
+    or 0 (none) where ``zero``."""
+    ok = (not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+          and ((zero and value == 0) or MIN_NOISE <= value <= MAX_NOISE))
+    if not ok:
+        none = "0 (none) or " if zero else ""
+        raise RobotomError(f"{name} must be {none}a number of cm from {MIN_NOISE:g} to {MAX_NOISE:g} (got {value!r})")
+
+
 @dataclass(frozen=True)
 class ObservationConfig:
     """How the observer sees the actor (see the module docstring); the defaults see everything exactly."""
@@ -47,10 +63,10 @@ class ObservationConfig:
     frame_interval: float | None = None  #: s between reported frames (None: every step)
 
     def __post_init__(self) -> None:
-        for name in ("position_noise", "heading_noise"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise RobotomError(f"observation: {name} must be a finite number at least 0 (got {v!r})")
+        noise_checked(self.position_noise, "observation: position_noise", zero=True)
+        v = self.heading_noise
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise RobotomError(f"observation: heading_noise must be a finite number at least 0 (got {v!r})")
         if not isinstance(self.positions_only, bool):
             raise RobotomError("observation: positions_only must be true or false")
         f = self.frame_interval

@@ -16,6 +16,7 @@ from .controller import MODEL_CLASSES, model_output
 from .errors import RobotomError
 from .es import ESConfig
 from .lm import LMConfig
+from .observation import noise_checked
 from .rollout import ALL_METRICS
 from .strategies import DEFAULT_STRATEGY, ROBUST_ES, CMAConfig, Strategy, get_strategy
 
@@ -75,8 +76,9 @@ class ObserverConfig:
     refit_until: float | None = None
     #: with ``refits``: each refit's warm fits start from poses of its own draw of ``oe-pf``'s
     #: particle smoother (the ``i``-th refit: draw ``i``; :mod:`robotom.particles`), not the EEA's:
-    #: a second search from a second reconstruction (``--redraw-particles``); the strategies without
-    #: particles, and bodies without the car's kinematics, refit as without it
+    #: a second search from a second reconstruction (``--redraw-particles``); where the observer draws
+    #: no particles (:meth:`~robotom.strategies.base.Strategy.draws_particles`) a run refuses it
+    #: before any work (:func:`robotom.pipeline.refits_checked`)
     redraw_particles: bool = False
     #: the draw of the particle smoother's random numbers ``oe-pf``'s reconstruction takes: 0 for the
     #: EEA; set on a refit's configuration by :func:`robotom.selection.select_class`
@@ -103,8 +105,8 @@ class ObserverConfig:
             raise RobotomError(f"the model classes to select among ({', '.join(self.select_models)}) must include the EEA's, {self.model!r}")
         if self.select_clipped and model_output(self.model) == "clip":
             raise RobotomError(f"the clipped twin of {self.model!r} is itself: select_clipped needs an arctan class")
-        if self.track_noise is not None and not (isinstance(self.track_noise, (int, float)) and 0 < self.track_noise < float("inf")):
-            raise RobotomError(f"track_noise must be a positive number of cm, or None (got {self.track_noise!r})")
+        if self.track_noise is not None:
+            noise_checked(self.track_noise, "track_noise (None: not known)", zero=False)
         if self.refits < 0:
             raise RobotomError("refits must be at least 0")
         if self.refit_until is not None:

@@ -63,7 +63,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import RobotomError
-from .observation import seen_frames
+from .observation import MAX_NOISE, MIN_NOISE, seen_frames
 from .seeding import digest, keyed_generator
 from .worlds.base import Kinematics
 
@@ -169,8 +169,9 @@ def particle_track(track: np.ndarray, starts: np.ndarray, kin: Kinematics, sigma
     starts = np.asarray(starts, dtype=np.float64)
     if track.ndim != 3 or track.shape[2] != 3 or starts.shape != (track.shape[0], 3):
         raise RobotomError("particle_track needs a (K, T + 1, 3) track and (K, 3) starts")
-    if not (isinstance(sigma, (int, float)) and 0 < sigma < float("inf")):
-        raise RobotomError(f"particle_track: the tracking noise must be a positive number of cm (got {sigma!r})")
+    if isinstance(sigma, bool) or not (isinstance(sigma, (int, float)) and MIN_NOISE <= sigma <= MAX_NOISE):
+        raise RobotomError(f"particle_track: the tracking noise must be a positive number of cm, "
+                           f"{MIN_NOISE:g} to {MAX_NOISE:g} (got {sigma!r})")
     if isinstance(draw, bool) or not isinstance(draw, (int, np.integer)) or draw < 0:
         raise RobotomError(f"particle_track: the draw must be a whole number of at least 0 (got {draw!r})")
     out = np.empty_like(track)

@@ -275,7 +275,7 @@ def observer_phase(
     ``checkpoint``), then progress, then any ``hooks`` given.
     """
     config = knowing_its_tracker(config)  # first: the checkpoint's context says what the observer assumes
-    refits_checked(config)
+    refits_checked(config, world)
     chain: list[Hook] = [HeldoutHook(*heldout)]
     if checkpoint is not None:
         # how and where the actor lives, which actor it is, and the code that runs it (a checkpoint
@@ -291,13 +291,24 @@ def observer_phase(
     return result, heldout_errors(world, result, *heldout, exact=config.observation.exact)
 
 
-def refits_checked(config: RunConfig) -> None:
+def refits_checked(config: RunConfig, world: World | None = None) -> None:
     """A one-line error, before any work, where ``refit_until`` needs a tracker's noise the observer
-    does not know (:func:`robotom.selection.known_noise`)."""
-    if config.observer.refit_until is not None:
+    does not know (:func:`robotom.selection.known_noise`), and, given the ``world``, where
+    ``redraw_particles`` asks for draws of particles the observer's strategy does not make there
+    (:meth:`robotom.strategies.base.Strategy.draws_particles`): a redraw that would change
+    nothing, and a report that would say it was done."""
+    obs = config.observer
+    if obs.refit_until is not None:
         from .selection import known_noise
 
-        known_noise(config.observer)
+        known_noise(obs)
+    if world is not None and obs.redraw_particles and not obs.search.draws_particles(world, obs):
+        what = "redraw_particles (--redraw-particles)"
+        if obs.track_noise is None and obs.search.draws_particles(world, dataclasses.replace(obs, track_noise=1.0)):
+            raise RobotomError(f"{what}: {obs.strategy}'s particles need the tracker's noise "
+                               "(--position-noise; robotom fit: --track-noise)")
+        raise RobotomError(f"{what}: {obs.strategy} reconstructs no poses by particles for {world.name}'s {obs.model} "
+                           "models, so there is nothing to redraw (oe-pf does, for the car bodies)")
 
 
 def knowing_its_tracker(config: RunConfig) -> RunConfig:
@@ -411,7 +422,7 @@ def run(
     resumes from it (:class:`robotom.checkpoint.Checkpoint`).
     """
     config = knowing_its_tracker(config)  # the report says what the observer assumed
-    refits_checked(config)
+    refits_checked(config, world)
     gens = generators(seed)
     actor, actor_record = actor_phase(world, config, gens["actor"], progress)
     held = heldout_phase(world, actor, config, gens["heldout"])
@@ -443,7 +454,7 @@ def observe(
 ) -> Outcome:
     """EEA against a given actor, with held-out prediction errors."""
     config = knowing_its_tracker(config)  # the report says what the observer assumed
-    refits_checked(config)
+    refits_checked(config, world)
     gens = generators(seed)
     held = heldout_phase(world, actor, config, gens["heldout"])
     result, held_errors = observer_phase(
@@ -529,7 +540,7 @@ def fit(
 
     from .eea import Replay
 
-    refits_checked(config)
+    refits_checked(config, world)
     world = dataclasses.replace(world, steps=recorded.steps)
     gens = generators(seed)
     hooks: list[Hook] = [ProgressHook(progress)] if progress is not None else []

@@ -114,6 +114,12 @@ class Strategy(ABC):
         """ObserverConfig fields that make up this strategy (the gated ensemble, robust ES)."""
         return {"strategy": self.name, "es": ROBUST_ES, "ensemble_tolerance": 2.0}
 
+    def draws_particles(self, world: "World", config: "ObserverConfig") -> bool:
+        """Whether this strategy's warm fits start from draws of :mod:`robotom.particles`' smoother
+        for ``world`` under ``config`` (so that ``redraw_particles`` changes a refit): none but
+        ``oe-pf``'s."""
+        return False
+
     def serves(self, model: str) -> bool:
         """Whether this strategy's own method fits models of class ``model`` (a name of
         :data:`robotom.controller.MODEL_CLASSES`, or ``auto``)."""

@@ -294,6 +294,11 @@ class OEPFStrategy(OEEIVStrategy):
     name = "oe-pf"
     description = "oe-eiv with its warm fits started from a particle smoother's poses (the car's kinematics)"
 
+    def draws_particles(self, world: Any, config: Any) -> bool:
+        # a body with the car's kinematics, the tracker's noise known, and a class this strategy fits
+        # (another class's warm fits are one-step fits to oe-steps' reconstruction)
+        return world.kinematics() is not None and config.track_noise is not None and self.serves(config.model)
+
     def warm_track(self, bank: Bank, problem: Problem) -> np.ndarray | None:
         """The poses of :mod:`robotom.particles` for a body with the car's kinematics, at every
         step (reported frames or not), under the tracking noise ``problem.config.track_noise``, of
