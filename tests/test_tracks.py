@@ -278,3 +278,23 @@ def test_one_long_recording_is_fitted_with_a_runs_budget(tmp_path):
     history = report["history"]
     assert len(history) == scale_config("quick", "car").observer.trajectories and {h["trajectories"] for h in history} == {1}
     assert report["fit"]["tom_single"]["mean"] < 0.5 < report["fit"]["straight_line"]["mean"]
+
+
+def test_frames_far_apart_get_a_note_that_times_are_read_in_seconds(tmp_path):
+    """A file in milliseconds is a valid file of a very slow tracker: its frames land 1000 times as
+    many steps apart, and the fit is that much longer. Frames sparser than SPARSE_GAP_STEPS steps in
+    the median are noted before the work; a camera's file is not."""
+    from robotom.tracks import SPARSE_GAP_STEPS, read_tracks
+
+    world = make_world("car")
+    every = _write(tmp_path, f"{HEADER}\n" + "".join(f"0,{i / 10:g},{i},0,30,0\n" for i in range(7)), "every.csv")
+    assert read_tracks(every, world).median_gap == 1.0
+    sparse_rows = "".join(f"{k},{3 * i:g},{4 * i},{k},30,{k}\n" for k in range(2) for i in range(3))  # a frame every 3 s
+    sparse = _write(tmp_path, f"{HEADER}\n{sparse_rows}", "sparse.csv")
+    assert read_tracks(sparse, world).median_gap == 30.0 > SPARSE_GAP_STEPS
+    noted = []
+    for p in (every, sparse):
+        r = CliRunner().invoke(main, ["fit", "--env", "car", "--tracks", str(p), "--scale", "smoke", "--out", str(tmp_path / p.stem)])
+        assert r.exit_code == 0, r.output
+        noted.append("read in seconds" in r.stderr)
+    assert noted == [False, True]

@@ -556,7 +556,7 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
     """Fit models to trajectories recorded elsewhere; writes OUT/models/best.json and OUT/report.json."""
     from . import pipeline
     from .outdir import Output
-    from .tracks import MAX_GAP_STEPS, read_tracks
+    from .tracks import MAX_GAP_STEPS, SPARSE_GAP_STEPS, read_tracks
 
     world = _world(env)
     recorded = read_tracks(tracks_file, world)  # checked before any work
@@ -569,6 +569,10 @@ def fit(env: str, tracks_file: str, iterations: int | None, scale: str, seed: in
     observation = {"positions_only": None if recorded.headings else True}
     config = _configure(scale, env, world, strategy or noisy_default(world, model), observation, lm_iterations=iterations, model=model, hidden=hidden, **refitting,
                         track_noise=track_noise)
+    if recorded.median_gap > SPARSE_GAP_STEPS:
+        click.echo(f"robotom: note: the file's frames are {recorded.median_gap * world.dt:g} s apart in the median "
+                   f"({recorded.median_gap:g} steps of the world), {recorded.steps} steps in all: t is read in seconds "
+                   "(times in milliseconds would make a fit 1000 times as long)", err=True)
     if recorded.unused:
         click.echo(f"robotom: note: {recorded.unused} of the file's {recorded.given} frames are at no step of the world "
                    f"({world.dt:g} s) and too far from the frames around it to interpolate (more than "

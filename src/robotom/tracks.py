@@ -76,6 +76,14 @@ class Tracks:
         """Reported frames in all, starts included."""
         return int((~np.isnan(self.tracks[..., 0])).sum())
 
+    @property
+    def median_gap(self) -> float:
+        """Steps of the world between consecutive reported frames, the median over every
+        trajectory's (1 where every step is reported; 0 where no trajectory has two frames)."""
+        gaps = [np.diff(np.flatnonzero(~np.isnan(tr[:, 0]))) for tr in self.tracks]
+        gaps = [g for g in gaps if g.size]
+        return float(np.median(np.concatenate(gaps))) if gaps else 0.0
+
 
 #: a number as a CSV file writes one: ASCII digits, an optional point and exponent (Python's
 #: ``float`` also reads ``1_000`` and digits of other scripts, which no recorder writes)
@@ -98,6 +106,9 @@ def _number(text: str, name: str, where: str) -> float:
 #: the longest gap between two frames (in steps of the world) across which the position at the
 #: step nearest one of them is interpolated (:func:`on_grid`)
 MAX_GAP_STEPS = 2.0
+#: a file whose frames are more steps apart than this in the median gets a note (``robotom fit``):
+#: a tracker at a fraction of a frame a second, or times in milliseconds read as seconds
+SPARSE_GAP_STEPS = 20
 
 
 def nearest_steps(t: np.ndarray, dt: float, n: int) -> np.ndarray:
