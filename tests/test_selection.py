@@ -13,6 +13,7 @@ from robotom import pipeline, selection
 from robotom.actors import load_actor
 from robotom.cli import main
 from robotom.config import RunConfig, configure, from_dict, scale_config
+from robotom.controller import is_lagged
 from robotom.errors import RobotomError
 from robotom.observer_config import AUTO_CLASSES, ObserverConfig
 from robotom.study import selection_summary, selection_table
@@ -153,13 +154,16 @@ def test_refits_are_more_searches_that_leave_the_classes_fits_alone():
     auto = pipeline.observe(world, actor, 0, _quick("car", model="auto"))
     more = pipeline.observe(world, actor, 0, _quick("car", model="auto", refits=2))
     record = more.report["model_selection"]
-    assert record["candidates"] == ["network", "lag", "delay", "network#2", "network#3"]
+    # the refits search the class the bank chose: a lagged actor's, the lagged network
+    assert auto.report["model_selection"]["chosen"] == "lag"
+    assert record["candidates"] == ["network", "lag", "delay", "lag#2", "lag#3"]
     # the classes' fits draw before the refits': the same scores with or without them
     for m in AUTO_CLASSES:
         assert record["bank_distance"][m] == auto.report["model_selection"]["bank_distance"][m]
-    # the refits are fresh searches of the network, not copies of the EEA's
-    assert record["bank_distance"]["network#2"] != record["bank_distance"]["network"]
-    assert record["bank_distance"]["network#2"] != record["bank_distance"]["network#3"]
+    # the refits are fresh searches of that class, not copies of its first fit
+    assert record["bank_distance"]["lag#2"] != record["bank_distance"]["lag"]
+    assert record["bank_distance"]["lag#2"] != record["bank_distance"]["lag#3"]
+    assert is_lagged(more.eea.models.shape[1], more.eea.layers)  # whichever is kept, a lagged network
     # the one kept follows the bank at least as closely as auto's choice
     best = record["bank_distance"][record["chosen"]]
     assert best <= auto.report["model_selection"]["bank_distance"][auto.report["model_selection"]["chosen"]]

@@ -28,9 +28,10 @@ linear outputs clipped at the motors' limits: :mod:`robotom.controller`,
 the same rule: a hand-written vehicle that clips its commands is held by
 the twin exactly, a learned actor's arctan outputs by the arctan class.
 
-With :attr:`~robotom.observer_config.ObserverConfig.refits` the EEA's class
-is fitted to the final bank that many more times from fresh starts (a
-second search), and with
+With :attr:`~robotom.observer_config.ObserverConfig.refits` the class
+chosen among ``select_models`` (the EEA's own without ``--model auto``) is
+fitted to the final bank that many more times from fresh starts (a second
+search of the class the bank called for), and with
 :attr:`~robotom.observer_config.ObserverConfig.refit_until` (``--refit-until``)
 no more once the fit kept follows the bank within that many times the
 tracker's noise floor (:func:`robotom.prediction.noise_floor`: the actor's
@@ -130,8 +131,8 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
     for model, child in zip(others, rng.spawn(len(others))):
         fits[model] = fit_class(world, config, result, model, child, progress)
         scores[model] = bank_distance(world, fits[model])
-    # the refits (``refits``): the EEA's class again from fresh starts, named "network#2", "network#3", ...
-    # (their generators spawned after the classes', so the classes' fits do not depend on them)
+    # the refits (``refits``): the class chosen so far again from fresh starts, named "network#2",
+    # "delay#3", ... (their generators spawned after the classes', so the classes' fits do not depend on them)
     # With ``refit_until``, no refit once the fit kept so far follows the bank within that many
     # times the tracker's noise floor (each refit's generator is spawned all the same, so a refit
     # done is the same refit whether or not later ones are skipped).
@@ -141,14 +142,16 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
     for model in others:
         if better(scores[model], scores[chosen]):
             chosen = model
-    names = [f"{config.model}#{i + 2}" for i in range(config.refits)]
+    # the refits search the class the bank chose (the EEA's where no other was chosen)
+    base = chosen
+    names = [f"{base}#{i + 2}" for i in range(config.refits)]
     refits: list[str] = []
     for draw, (name, child) in enumerate(zip(names, rng.spawn(len(names))), start=1):
         if target is not None and scores[chosen] <= target:
             break
         # with ``redraw_particles`` the draw-th refit starts its warm fits from its own draw of the particles
         refit = dataclasses.replace(config, particle_draw=draw) if config.redraw_particles else config
-        fits[name] = fit_class(world, refit, result, config.model, child, progress)
+        fits[name] = fit_class(world, refit, result, base, child, progress)
         scores[name] = bank_distance(world, fits[name])
         refits.append(name)
         if better(scores[name], scores[chosen]):
