@@ -332,3 +332,11 @@ def test_auto_clip_fits_the_chosen_class_clipped_twin_and_keeps_it_for_a_vehicle
     assert scores[chosen["chosen"]] < 0.5 * min(scores[m] for m in AUTO_CLASSES)
     assert auto.eea.layers.output == "clip"
     assert auto.report["heldout"]["tom_single"]["mean"] < 0.5 * plain.report["heldout"]["tom_single"]["mean"]
+    # refits after the twin search the class kept, the clipped one; the twin's fit is the same with them
+    twin = chosen["candidates"][-1]
+    more = pipeline.observe(world, actor, 0, configure(scale_config("quick", "epuck"), "lm", model="auto+clip", refits=1, **small))
+    record = more.report["model_selection"]
+    assert record["candidates"] == [*AUTO_CLASSES, twin, f"{twin}#2"]
+    assert record["bank_distance"][twin] == scores[twin]
+    assert record["bank_distance"][f"{twin}#2"] != scores[twin]  # another search of that class
+    assert more.eea.layers.output == "clip"

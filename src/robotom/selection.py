@@ -24,12 +24,13 @@ the data"); the studies there measure it on 20 seeds.
 With :attr:`~robotom.observer_config.ObserverConfig.select_clipped`
 (``--model auto+clip``) the chosen class's clipped twin (the same state,
 linear outputs clipped at the motors' limits: :mod:`robotom.controller`,
-"Clipped networks") is fitted to the final bank last, and replaces it by
+"Clipped networks") is fitted to the final bank next, and replaces it by
 the same rule: a hand-written vehicle that clips its commands is held by
 the twin exactly, a learned actor's arctan outputs by the arctan class.
 
 With :attr:`~robotom.observer_config.ObserverConfig.refits` the class
-chosen among ``select_models`` (the EEA's own without ``--model auto``) is
+chosen so far (among ``select_models`` and the clipped twin; the EEA's own
+without ``--model auto``) is
 fitted to the final bank that many more times from fresh starts (a second
 search of the class the bank called for), and with
 :attr:`~robotom.observer_config.ObserverConfig.refit_until` (``--refit-until``)
@@ -132,7 +133,8 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
         fits[model] = fit_class(world, config, result, model, child, progress)
         scores[model] = bank_distance(world, fits[model])
     # the refits (``refits``): the class chosen so far again from fresh starts, named "network#2",
-    # "delay#3", ... (their generators spawned after the classes', so the classes' fits do not depend on them)
+    # "delay#3", "clip#2", ... (their generators spawned after the classes' and the twin's, so those fits
+    # do not depend on them)
     # With ``refit_until``, no refit once the fit kept so far follows the bank within that many
     # times the tracker's noise floor (each refit's generator is spawned all the same, so a refit
     # done is the same refit whether or not later ones are skipped).
@@ -142,7 +144,18 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
     for model in others:
         if better(scores[model], scores[chosen]):
             chosen = model
-    # the refits search the class the bank chose (the EEA's where no other was chosen)
+    # the chosen class's clipped twin (``select_clipped``), from the generator spawned after the classes'
+    # (where no refits are asked for, the one it had when it came after them)
+    clipped: list[str] = []
+    if config.select_clipped:
+        twin = clipped_twin(chosen)
+        fits[twin] = fit_class(world, config, result, twin, rng.spawn(1)[0], progress)
+        scores[twin] = bank_distance(world, fits[twin])
+        clipped.append(twin)
+        if better(scores[twin], scores[chosen]):
+            chosen = twin
+    # the refits search the class the bank chose (the EEA's where no other was chosen; the clipped
+    # twin where it was kept)
     base = chosen
     names = [f"{base}#{i + 2}" for i in range(config.refits)]
     refits: list[str] = []
@@ -156,14 +169,7 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
         refits.append(name)
         if better(scores[name], scores[chosen]):
             chosen = name
-    candidates = [*dict.fromkeys([config.model, *config.select_models]), *refits]
-    if config.select_clipped:  # the chosen class's clipped twin, from a generator spawned after the others'
-        twin = clipped_twin(chosen.split("#")[0])
-        fits[twin] = fit_class(world, config, result, twin, rng.spawn(1)[0], progress)
-        scores[twin] = bank_distance(world, fits[twin])
-        candidates.append(twin)
-        if better(scores[twin], scores[chosen]):
-            chosen = twin
+    candidates = [*dict.fromkeys([config.model, *config.select_models]), *clipped, *refits]
     record = {
         "candidates": candidates,
         "bank_distance": {m: (scores[m] if np.isfinite(scores[m]) else None) for m in candidates},
