@@ -154,16 +154,17 @@ def test_refits_are_more_searches_that_leave_the_classes_fits_alone():
     auto = pipeline.observe(world, actor, 0, _quick("car", model="auto"))
     more = pipeline.observe(world, actor, 0, _quick("car", model="auto", refits=2))
     record = more.report["model_selection"]
-    # the refits search the class the bank chose: a lagged actor's, the lagged network
+    # the refits search the class the bank chose, a lagged actor's lagged network, and the EEA's
+    # class in turn (a second search of the plain network, which a first search that missed lost)
     assert auto.report["model_selection"]["chosen"] == "lag"
-    assert record["candidates"] == ["network", "lag", "delay", "lag#2", "lag#3"]
+    assert record["candidates"] == ["network", "lag", "delay", "lag#2", "network#2"]
     # the classes' fits draw before the refits': the same scores with or without them
     for m in AUTO_CLASSES:
         assert record["bank_distance"][m] == auto.report["model_selection"]["bank_distance"][m]
     # the refits are fresh searches of that class, not copies of its first fit
     assert record["bank_distance"]["lag#2"] != record["bank_distance"]["lag"]
-    assert record["bank_distance"]["lag#2"] != record["bank_distance"]["lag#3"]
-    assert is_lagged(more.eea.models.shape[1], more.eea.layers)  # whichever is kept, a lagged network
+    assert record["bank_distance"]["network#2"] != record["bank_distance"]["network"]
+    assert is_lagged(more.eea.models.shape[1], more.eea.layers)  # kept: a lagged network, not network#2
     # the one kept follows the bank at least as closely as auto's choice
     best = record["bank_distance"][record["chosen"]]
     assert best <= auto.report["model_selection"]["bank_distance"][auto.report["model_selection"]["chosen"]]
@@ -340,3 +341,12 @@ def test_auto_clip_fits_the_chosen_class_clipped_twin_and_keeps_it_for_a_vehicle
     assert record["bank_distance"][twin] == scores[twin]
     assert record["bank_distance"][f"{twin}#2"] != scores[twin]  # another search of that class
     assert more.eea.layers.output == "clip"
+
+
+def test_refit_names_take_the_classes_in_turn():
+    """The refits' names: the chosen class alone where it is the EEA's; with the EEA's class in turn
+    where another was chosen, each numbered after its class's fits before it."""
+    assert selection.refit_names(["network"], 3) == ["network#2", "network#3", "network#4"]
+    assert selection.refit_names(["lag", "network"], 3) == ["lag#2", "network#2", "lag#3"]
+    assert selection.refit_names(["clip+delay", "network"], 1) == ["clip+delay#2"]
+    assert selection.refit_names(["delay", "network"], 0) == []

@@ -66,8 +66,9 @@ class ObserverConfig:
     #: model classes fitted to the final bank besides ``model``'s EEA, the one whose best model
     #: follows the bank most closely kept (:mod:`robotom.selection`; ``--model auto``); () none
     select_models: tuple[str, ...] = ()
-    #: more fits of ``model`` to the final bank from fresh starts, kept where one follows the bank
-    #: more closely than the EEA's models (and the other classes'): a second search (``--refits``)
+    #: more fits to the final bank from fresh starts, of ``model`` or the class chosen among
+    #: ``select_models`` (and ``model`` in turn with it), kept where one follows the bank more
+    #: closely than the EEA's models (and the other classes'): a second search (``--refits``)
     refits: int = 0
     #: with ``refits``: no more refits once the kept fit follows the bank within this many times the
     #: tracker's noise floor (:func:`robotom.prediction.noise_floor` of ``track_noise``, which must be

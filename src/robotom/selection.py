@@ -32,7 +32,10 @@ With :attr:`~robotom.observer_config.ObserverConfig.refits` the class
 chosen so far (among ``select_models`` and the clipped twin; the EEA's own
 without ``--model auto``) is
 fitted to the final bank that many more times from fresh starts (a second
-search of the class the bank called for), and with
+search of the class the bank called for); where that is not the EEA's own
+class, the refits take it and the EEA's class in turn (``lag#2``,
+``network#2``, ``lag#3``, ...), since a class the actor does not have can
+win the choice from a first search of the EEA's class that missed. With
 :attr:`~robotom.observer_config.ObserverConfig.refit_until` (``--refit-until``)
 no more once the fit kept follows the bank within that many times the
 tracker's noise floor (:func:`robotom.prediction.noise_floor`: the actor's
@@ -109,6 +112,12 @@ def better(candidate: float, chosen: float) -> bool:
     )
 
 
+def refit_names(bases: list[str], refits: int) -> list[str]:
+    """The names of ``refits`` refits that take the classes ``bases`` in turn, each numbered after
+    the fits of its class before it: ``["lag", "network"]``, 3 refits: ``lag#2``, ``network#2``, ``lag#3``."""
+    return [f"{bases[i % len(bases)]}#{i // len(bases) + 2}" for i in range(refits)]
+
+
 def known_noise(config: ObserverConfig) -> float:
     """The tracker's noise (cm) ``refit_until`` measures the fits against; a one-line error where
     the observer does not know it (exact poses, or recorded tracks without ``--track-noise``)."""
@@ -154,17 +163,19 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
         clipped.append(twin)
         if better(scores[twin], scores[chosen]):
             chosen = twin
-    # the refits search the class the bank chose (the EEA's where no other was chosen; the clipped
-    # twin where it was kept)
-    base = chosen
-    names = [f"{base}#{i + 2}" for i in range(config.refits)]
+    # the refits search the class the bank chose (the clipped twin where it was kept) and, where
+    # that is not the EEA's own class, the EEA's class in turn: a first search of the EEA's class
+    # that missed can lose the choice to a class the actor does not have, and a second search of it
+    # is what wins it back; where the EEA's class was chosen every refit is of it
+    bases = [chosen] if chosen == config.model else [chosen, config.model]
+    names = refit_names(bases, config.refits)
     refits: list[str] = []
     for draw, (name, child) in enumerate(zip(names, rng.spawn(len(names))), start=1):
         if target is not None and scores[chosen] <= target:
             break
         # with ``redraw_particles`` the draw-th refit starts its warm fits from its own draw of the particles
         refit = dataclasses.replace(config, particle_draw=draw) if config.redraw_particles else config
-        fits[name] = fit_class(world, refit, result, base, child, progress)
+        fits[name] = fit_class(world, refit, result, name.split("#")[0], child, progress)
         scores[name] = bank_distance(world, fits[name])
         refits.append(name)
         if better(scores[name], scores[chosen]):
