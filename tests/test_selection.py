@@ -350,3 +350,46 @@ def test_refit_names_take_the_classes_in_turn():
     assert selection.refit_names(["lag", "network"], 3) == ["lag#2", "network#2", "lag#3"]
     assert selection.refit_names(["clip+delay", "network"], 1) == ["clip+delay#2"]
     assert selection.refit_names(["delay", "network"], 0) == []
+
+
+def _fake_fits(monkeypatch, distances: dict[str, float]) -> list[str]:
+    """``selection.fit_class`` and ``bank_distance`` stood in for: each fit is tagged with the class it
+    was asked for and its turn, and follows the bank at the distance ``distances`` gives that tag
+    (``"lag"``, ``"lag@2"`` for the second fit of lag, ...; the EEA's own result is ``"network"``).
+    Returns the classes fitted, in order."""
+    fitted: list[str] = []
+
+    def fit(world, config, result, model, rng, progress):
+        fitted.append(model)
+        turn = fitted.count(model) + (model == config.model)
+        tag = model if turn == 1 else f"{model}@{turn}"
+        return dataclasses.replace(result, layers=(tag,), models=np.full((1, 1), len(fitted), dtype=float))
+
+    monkeypatch.setattr(selection, "fit_class", fit)
+    monkeypatch.setattr(selection, "bank_distance", lambda world, result: distances[result.layers[0]])
+    return fitted
+
+
+def _eea_result() -> "selection.EEAResult":
+    return selection.EEAResult(models=np.zeros((1, 1)), fitness=np.zeros(1), members=np.array([0]), layers=("network",),
+                               placements=np.zeros((0, 1)), scene=None, trajectories=np.zeros((0, 2, 3)), history=[],
+                               trace=np.zeros(0), cycle_best=np.zeros((0, 1)))
+
+
+def test_refits_fit_the_chosen_class_and_the_network_in_turn(monkeypatch):
+    """Where the bank chose a class with memory, the refits fit it and the plain network in turn (a
+    network refit that follows the bank more closely is kept); where it chose the network, every
+    refit is of the network."""
+    world = make_world("car")
+    config = _quick("car", model="auto", refits=3).observer
+    fitted = _fake_fits(monkeypatch, {"network": 3.0, "lag": 2.0, "delay": 2.5,
+                                      "lag@2": 2.2, "network@2": 0.7, "lag@3": 1.9})
+    out = selection.select_class(world, config, _eea_result(), np.random.default_rng(0))
+    assert fitted == ["lag", "delay", "lag", "network", "lag"]
+    assert out.selection["candidates"] == ["network", "lag", "delay", "lag#2", "network#2", "lag#3"]
+    assert out.selection["chosen"] == "network#2" and out.layers == ("network@2",)
+    assert out.selection["bank_distance"]["network#2"] == 0.7
+    fitted = _fake_fits(monkeypatch, {"network": 1.0, "lag": 2.0, "delay": 2.5, "network@2": 1.1, "network@3": 0.9})
+    out = selection.select_class(world, dataclasses.replace(config, refits=2), _eea_result(), np.random.default_rng(0))
+    assert fitted == ["lag", "delay", "network", "network"]
+    assert out.selection["candidates"] == ["network", "lag", "delay", "network#2", "network#3"]
