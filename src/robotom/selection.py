@@ -30,12 +30,12 @@ the twin exactly, a learned actor's arctan outputs by the arctan class.
 
 With :attr:`~robotom.observer_config.ObserverConfig.refits` the class
 chosen so far (among ``select_models`` and the clipped twin; the EEA's own
-without ``--model auto``) is
-fitted to the final bank that many more times from fresh starts (a second
-search of the class the bank called for); where that is not the EEA's own
-class, the refits take it and the EEA's class in turn (``lag#2``,
-``network#2``, ``lag#3``, ...), since a class the actor does not have can
-win the choice from a first search of the EEA's class that missed. With
+without ``--model auto``) is fitted to the final bank that many more times
+from fresh starts (a second search of the class the bank called for);
+where that is not the EEA's own class, the refits take it and the EEA's
+class in turn (``lag#2``, ``network#2``, ``lag#3``, ...), since a class
+the actor does not have can win the choice from a first search of the
+EEA's class that missed. With
 :attr:`~robotom.observer_config.ObserverConfig.refit_until` (``--refit-until``)
 no more once the fit kept follows the bank within that many times the
 tracker's noise floor (:func:`robotom.prediction.noise_floor`: the actor's
@@ -141,9 +141,9 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
     for model, child in zip(others, rng.spawn(len(others))):
         fits[model] = fit_class(world, config, result, model, child, progress)
         scores[model] = bank_distance(world, fits[model])
-    # the refits (``refits``): the class chosen so far again from fresh starts, named "network#2",
-    # "delay#3", "clip#2", ... (their generators spawned after the classes' and the twin's, so those fits
-    # do not depend on them)
+    # the refits (``refits``): fresh searches of the class chosen so far (and of the EEA's in turn,
+    # below), named "network#2", "delay#2", "clip#2", ... (their generators spawned after the classes'
+    # and the twin's, so those fits do not depend on them)
     # With ``refit_until``, no refit once the fit kept so far follows the bank within that many
     # times the tracker's noise floor (each refit's generator is spawned all the same, so a refit
     # done is the same refit whether or not later ones are skipped).
