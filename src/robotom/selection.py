@@ -138,17 +138,12 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
     scores: dict[str, float] = {config.model: bank_distance(world, result)}
     fits: dict[str, EEAResult] = {config.model: result}
     others = [m for m in config.select_models if m != config.model]
+    # with ``refit_until``, the fit the refits stop at (a noise not known is an error before any fit)
+    floor = None if config.refit_until is None else noise_floor(known_noise(config))
+    target = None if floor is None else config.refit_until * floor
     for model, child in zip(others, rng.spawn(len(others))):
         fits[model] = fit_class(world, config, result, model, child, progress)
         scores[model] = bank_distance(world, fits[model])
-    # the refits (``refits``): fresh searches of the class chosen so far (and of the EEA's in turn,
-    # below), named "network#2", "delay#2", "clip#2", ... (their generators spawned after the classes'
-    # and the twin's, so those fits do not depend on them)
-    # With ``refit_until``, no refit once the fit kept so far follows the bank within that many
-    # times the tracker's noise floor (each refit's generator is spawned all the same, so a refit
-    # done is the same refit whether or not later ones are skipped).
-    floor = None if config.refit_until is None else noise_floor(known_noise(config))
-    target = None if floor is None else config.refit_until * floor
     chosen = config.model
     for model in others:
         if better(scores[model], scores[chosen]):
@@ -163,10 +158,14 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
         clipped.append(twin)
         if better(scores[twin], scores[chosen]):
             chosen = twin
-    # the refits search the class the bank chose (the clipped twin where it was kept) and, where
-    # that is not the EEA's own class, the EEA's class in turn: a first search of the EEA's class
-    # that missed can lose the choice to a class the actor does not have, and a second search of it
-    # is what wins it back; where the EEA's class was chosen every refit is of it
+    # the refits (``refits``): fresh searches of the class the bank chose (the clipped twin where it
+    # was kept) and, where that is not the EEA's own class, of the EEA's class in turn: a first search
+    # of the EEA's class that missed can lose the choice to a class the actor does not have, and a
+    # second search of it is what wins it back; where the EEA's class was chosen every refit is of it.
+    # Named "network#2", "delay#2", "clip#2", ..., their generators spawned after the classes' and the
+    # twin's, so those fits do not depend on them. With ``refit_until``, no refit once the fit kept so
+    # far follows the bank within that many times the tracker's noise floor (each refit's generator
+    # is spawned all the same, so a refit done is the same refit whether or not later ones are skipped).
     bases = [chosen] if chosen == config.model else [chosen, config.model]
     names = refit_names(bases, config.refits)
     refits: list[str] = []
