@@ -413,9 +413,10 @@ def test_the_models_hidden_layers_are_an_option(tmp_path):
 
 
 def test_the_noisy_default_is_the_worlds_own_for_networks_and_oe_warm_for_state(tmp_path):
-    """Without --strategy a camera's track gets oe-pf in the cars and oe-warm in the e-puck (README
-    "The particle smoother"); a model with state (which errors in variables cannot fit) and a user's
-    world without a choice of its own get oe-warm; exact poses keep lm. A world whose strategy fits
+    """Without --strategy a camera's track gets oe-pf in the cars and oe-warm in the e-puck
+    (docs/camera.md, "The particle smoother"); a model with state (which errors in variables cannot
+    fit) and a user's world without a choice of its own get oe-warm, --model auto the strategy of
+    its EEA's class, the plain network; exact poses keep lm. A world whose strategy fits
     every class (oe) gets it for models with state too."""
     import dataclasses
 
@@ -436,6 +437,10 @@ def test_the_noisy_default_is_the_worlds_own_for_networks_and_oe_warm_for_state(
     assert strategy("car") == "lm"
     assert strategy("car", *noisy, "--model", "lag") == "oe-warm"
     assert strategy("epuck", *noisy) == "oe-warm"
+    # --model auto runs the plain network's EEA, and takes the strategy that serves it
+    assert strategy("car", *noisy, "--model", "auto") == "oe-pf"
+    assert strategy("car-trap", *noisy, "--model", "auto+clip") == "oe-pf"
+    assert strategy("epuck", *noisy, "--model", "auto") == "oe-warm"
 
     @dataclasses.dataclass(frozen=True)
     class Slow(CarWorld):

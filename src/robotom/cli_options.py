@@ -141,7 +141,7 @@ class StrategyOption(click.Option):
         self.help = (f"{self.help_prefix}: {parts}. [default: {DEFAULT_STRATEGY} on exact poses; "
                      f"with any --position-noise, --heading-noise, --positions-only or --frame-interval, {worlds} "
                      f"({NOISY_DEFAULT_STRATEGY} for a model class the world's strategy does not serve"
-                     f"{': ' + only if only else ''})]")
+                     f"{': ' + only if only else ''}; --model auto takes the plain network's)]")
         return super().get_help_record(ctx)
 
     help_prefix = "Observer search"

@@ -132,11 +132,17 @@ def noisy_default(world: Any = None, model: str | None = None) -> str:
     """The default strategy for an observation that is not exact: the world's own
     ``noisy_strategy`` (``oe-pf`` for the cars, ``oe-warm`` for the e-puck) for the model
     classes that strategy serves (:meth:`robotom.strategies.Strategy.serves`: ``oe-pf`` fits
-    only plain networks by errors in variables), and otherwise, or when no world is given,
-    :data:`NOISY_DEFAULT_STRATEGY` (models with state, ``--model auto``)."""
+    only plain and clipped networks by errors in variables), and otherwise, or when no world is
+    given, :data:`NOISY_DEFAULT_STRATEGY` (models with state).
+
+    ``--model auto`` (and ``auto+clip``) takes the strategy of the class its EEA runs, the plain
+    network (:data:`AUTO_CLASSES`): in the cars ``oe-pf``, whose EEA is then the default's own, and
+    the classes with state it fits after it are fitted as the strategy fits a class it does not
+    serve (``oe-pf``: one-step fits to the particle smoother's poses; :mod:`robotom.selection`)."""
     if world is not None:
         own = str(getattr(world, "noisy_strategy", NOISY_DEFAULT_STRATEGY))
-        if get_strategy(own).serves(model or "network"):
+        fitted = AUTO_CLASSES[0] if model in (AUTO_MODEL, AUTO_CLIP_MODEL) else (model or "network")
+        if get_strategy(own).serves(fitted):
             return own
     return NOISY_DEFAULT_STRATEGY
 
