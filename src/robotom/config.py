@@ -31,7 +31,7 @@ from .embodiment import EmbodimentConfig
 from .errors import RobotomError
 from .exploitation import ExploitConfig
 from .observation import ObservationConfig
-from .observer_config import AUTO_CLASSES, AUTO_CLIP_MODEL, AUTO_MODEL, ObserverConfig
+from .observer_config import AUTO_CLASSES, AUTO_CLIP_MODEL, AUTO_MODEL, ObserverConfig, eea_class
 from .strategies import get_strategy
 
 SCALES = ("smoke", "quick", "paper")
@@ -141,8 +141,7 @@ def noisy_default(world: Any = None, model: str | None = None) -> str:
     serve (``oe-pf``: one-step fits to the particle smoother's poses; :mod:`robotom.selection`)."""
     if world is not None:
         own = str(getattr(world, "noisy_strategy", NOISY_DEFAULT_STRATEGY))
-        fitted = AUTO_CLASSES[0] if model in (AUTO_MODEL, AUTO_CLIP_MODEL) else (model or "network")
-        if get_strategy(own).serves(fitted):
+        if get_strategy(own).serves(eea_class(model or "network")):
             return own
     return NOISY_DEFAULT_STRATEGY
 
@@ -172,7 +171,7 @@ def configure(config: RunConfig, strategy: str | None = None, **observer: Any) -
     fields.update({k: v for k, v in observer.items() if v is not None})
     if fields.get("model") in (AUTO_MODEL, AUTO_CLIP_MODEL):  # the plain network's EEA, then the class chosen
         clipped = fields["model"] == AUTO_CLIP_MODEL  # from the bank (and its clipped twin, for auto+clip)
-        fields.update(model=AUTO_CLASSES[0], select_models=AUTO_CLASSES, select_clipped=clipped)
+        fields.update(model=eea_class(fields["model"]), select_models=AUTO_CLASSES, select_clipped=clipped)
     elif "model" in fields:
         fields.setdefault("select_models", ())
         fields.setdefault("select_clipped", False)

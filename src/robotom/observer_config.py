@@ -36,6 +36,12 @@ AUTO_CLASSES = ("network", "lag", "delay")
 AUTO_CLIP_MODEL = "auto+clip"
 
 
+def eea_class(model: str) -> str:
+    """The class whose EEA a ``--model`` value runs: the plain network (:data:`AUTO_CLASSES`'
+    first) for ``auto`` and ``auto+clip``, which choose among the classes after it; else ``model``."""
+    return AUTO_CLASSES[0] if model in (AUTO_MODEL, AUTO_CLIP_MODEL) else model
+
+
 @dataclass(frozen=True)
 class ObserverConfig:
     """Observer learning and EEA; defaults: the default strategy (``lm``) with its preset."""

@@ -112,10 +112,16 @@ def better(candidate: float, chosen: float) -> bool:
     )
 
 
+def refit_classes(bases: list[str], refits: int) -> list[str]:
+    """The classes of ``refits`` refits that take the classes ``bases`` in turn."""
+    return [bases[i % len(bases)] for i in range(refits)]
+
+
 def refit_names(bases: list[str], refits: int) -> list[str]:
-    """The names of ``refits`` refits that take the classes ``bases`` in turn, each numbered after
-    the fits of its class before it: ``["lag", "network"]``, 3 refits: ``lag#2``, ``network#2``, ``lag#3``."""
-    return [f"{bases[i % len(bases)]}#{i // len(bases) + 2}" for i in range(refits)]
+    """The names of ``refits`` refits that take the classes ``bases`` in turn (:func:`refit_classes`),
+    each numbered after the fits of its class before it: ``["lag", "network"]``, 3 refits: ``lag#2``,
+    ``network#2``, ``lag#3``."""
+    return [f"{model}#{i // len(bases) + 2}" for i, model in enumerate(refit_classes(bases, refits))]
 
 
 def known_noise(config: ObserverConfig) -> float:
@@ -169,12 +175,13 @@ def select_class(world: World, config: ObserverConfig, result: EEAResult, rng: n
     bases = [chosen] if chosen == config.model else [chosen, config.model]
     names = refit_names(bases, config.refits)
     refits: list[str] = []
-    for draw, (name, child) in enumerate(zip(names, rng.spawn(len(names))), start=1):
+    for draw, (name, model, child) in enumerate(zip(names, refit_classes(bases, config.refits), rng.spawn(len(names))),
+                                                start=1):
         if target is not None and scores[chosen] <= target:
             break
         # with ``redraw_particles`` the draw-th refit starts its warm fits from its own draw of the particles
         refit = dataclasses.replace(config, particle_draw=draw) if config.redraw_particles else config
-        fits[name] = fit_class(world, refit, result, name.split("#")[0], child, progress)
+        fits[name] = fit_class(world, refit, result, model, child, progress)
         scores[name] = bank_distance(world, fits[name])
         refits.append(name)
         if better(scores[name], scores[chosen]):
